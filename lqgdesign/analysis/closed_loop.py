@@ -1,0 +1,98 @@
+"""The closed loop as one state-space system, under the loop convention.
+
+Inputs ``[d_k; w_k]`` (disturbance, measurement noise), outputs
+``[r_k; u_k; y_k]`` (residual, command, measurement), states
+``[x_k; d_{k-1} .. d_{k-delay+1}; u_{k-1} .. u_{k-delay}]`` with ``x`` the
+controller state::
+
+    r_k = d_k - u_{k-1}
+    y_k = og (d_{k-delay+1} - u_{k-delay}) + w_k
+    u_k = Cc x_k + Dc y_k,   x_{k+1} = Ac x_k + Bc y_k
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+from .._linalg import spectral_radius
+from ..controllers.base import controller_matrices
+from ..errors import LqgDesignError
+from ..loop import Loop
+
+
+@dataclass(frozen=True, eq=False)
+class ClosedLoop:
+    """Matrices of the closed loop from ``[d; w]`` to ``[r; u; y]`` (see module docstring)."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    n_modes: int
+    fs: float
+
+    @property
+    def stable(self) -> bool:
+        return spectral_radius(self.A) < 1.0
+
+    def block(self, outputs: str, inputs: str):
+        """``(A, B, C, D)`` restricted to output group ``r``/``u``/``y`` and input ``d``/``w``."""
+        m = self.n_modes
+        oi = {"r": 0, "u": 1, "y": 2}[outputs]
+        ii = {"d": 0, "w": 1}[inputs]
+        return (self.A, self.B[:, ii * m:(ii + 1) * m], self.C[oi * m:(oi + 1) * m],
+                self.D[oi * m:(oi + 1) * m, ii * m:(ii + 1) * m])
+
+
+def closed_loop_matrices(controller, loop: Loop, og=None) -> ClosedLoop:
+    """Assemble the closed loop of ``controller`` under ``loop`` (``og`` overrides ``loop.og``)."""
+    if not isinstance(loop, Loop):
+        raise LqgDesignError(f"loop must be a Loop, got {type(loop).__name__}")
+    Ac, Bc, Cc, Dc = controller_matrices(controller, fs=loop.fs)
+    m, nc, dl = Dc.shape[0], Ac.shape[0], loop.delay
+    g = np.diag(loop.og_vector(m) if og is None else np.broadcast_to(og, (m,)))
+    nd, nu = (dl - 1) * m, dl * m
+    N = nc + nd + nu
+    width = N + 2 * m
+    xs = slice(0, nc)
+    dbuf = [slice(nc + i * m, nc + (i + 1) * m) for i in range(dl - 1)]
+    ubuf = [slice(nc + nd + i * m, nc + nd + (i + 1) * m) for i in range(dl)]
+    din, win = slice(N, N + m), slice(N + m, N + 2 * m)
+    eye = np.eye(m)
+
+    def sel(*pairs):
+        out = np.zeros((m, width))
+        for s, mat in pairs:
+            out[:, s] += mat
+        return out
+
+    z = sel((din if dl == 1 else dbuf[-1], eye), (ubuf[-1], -eye))
+    y = g @ z + sel((win, eye))
+    u = sel() + Dc @ y
+    u[:, xs] += Cc
+    r = sel((din, eye), (ubuf[0], -eye))
+    nxt = np.zeros((N, width))
+    nxt[xs] = Bc @ y
+    nxt[xs, xs] += Ac
+    for i, s in enumerate(dbuf):
+        nxt[s] = sel((din, eye)) if i == 0 else sel((dbuf[i - 1], eye))
+    for i, s in enumerate(ubuf):
+        nxt[s] = u if i == 0 else sel((ubuf[i - 1], eye))
+    out = np.vstack([r, u, y])
+    return ClosedLoop(nxt[:, :N], nxt[:, N:], out[:, :N], out[:, N:], m, loop.fs)
+
+
+def closed_loop(controller, loop: Loop) -> control.StateSpace:
+    """The closed loop as a ``control.StateSpace`` from ``[d; w]`` to ``[r; u; y]``.
+
+    Signals are named ``d[i]``, ``w[i]`` (inputs) and ``r[i]``, ``u[i]``, ``y[i]``
+    (outputs), ``dt = 1 / fs``.
+    """
+    cl = closed_loop_matrices(controller, loop)
+    m = cl.n_modes
+    names = lambda s: [f"{s}[{i}]" for i in range(m)]  # noqa: E731
+    return control.ss(cl.A, cl.B, cl.C, cl.D, 1.0 / loop.fs, inputs=names("d") + names("w"),
+                      outputs=names("r") + names("u") + names("y"), name="closed_loop")

@@ -1,0 +1,140 @@
+"""Residual variance of a loop and the minimum-variance bound.
+
+Residual variance
+    For a :class:`~lqgdesign.models.DisturbanceModel` the closed loop is driven by
+    the model's unit white noise ``v`` and the measurement noise ``w``; the
+    stationary covariance of the joint state solves the Stein equation
+    ``X = A X A^T + B W B^T`` and ``var(r) = diag(C X C^T + D W D^T)`` exactly.
+    For a :class:`~lqgdesign.models.Psd`, the disturbance part is
+    ``int_0^{fs/2} sum_j |E_ij(f)|^2 S_j(f) df`` (trapezoid on the PSD's grid,
+    modes taken as independent) and the noise part is exact (Stein equation).
+    An unstable closed loop has infinite variance.
+
+Minimum-variance bound
+    With ``S_p = S_d + noise_var`` factored as ``sigma_e^2 |H|^2`` (``H`` monic,
+    minimum phase, coefficients ``h_j``), no causal controller does better than
+    ``sigma_e^2 (h_0^2 + .. + h_{delay-1}^2) - noise_var``. For a model the
+    factor is the innovation form (Riccati equation): ``h_0 = I``,
+    ``h_j = C A^{j-1} K``, and the bound is the diagonal of
+    ``sum_{j<delay} h_j Sigma_e h_j^T - diag(noise_var)``. For a PSD table it
+    comes from the real cepstrum of ``log S_p`` (Kolmogorov-Szego).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import _validate as v
+from .._linalg import freqresp, stein
+from ..errors import LqgDesignError
+from ..loop import Loop
+from ..models import DisturbanceModel, Psd
+from .closed_loop import closed_loop_matrices
+
+
+def residual_variance(controller, disturbance, loop: Loop, noise_var=0.0) -> np.ndarray:
+    """Exact stationary variance of ``r`` per mode, shape (n_modes,); ``inf`` if unstable.
+
+    Parameters
+    ----------
+    controller : control.StateSpace from y to u at the loop rate.
+    disturbance : DisturbanceModel or Psd, on the controller's modes.
+    loop : Loop (its ``og`` is the true mismatch).
+    noise_var : float or per mode, >= 0, variance of the measurement noise ``w``.
+    """
+    m = _n_modes(disturbance)
+    nv = v.per_mode("noise_var", noise_var, m, allow_zero=True)
+    _check_rate(disturbance, loop)
+    cl = closed_loop_matrices(controller, loop)
+    if cl.n_modes != m:
+        raise LqgDesignError(
+            f"controller has {cl.n_modes} channel(s), the disturbance {m}")
+    if not cl.stable:
+        return np.full(m, np.inf)
+    Acl, Bd, Cr, Drd = cl.block("r", "d")
+    _, Bw, _, Drw = cl.block("r", "w")
+    if isinstance(disturbance, DisturbanceModel):
+        md = disturbance
+        n1 = md.order
+        A = np.block([[md.A, np.zeros((n1, Acl.shape[0]))], [Bd @ md.C, Acl]])
+        B = np.block([[md.B, np.zeros((n1, m))], [Bd @ md.D, Bw]])
+        C = np.hstack([Drd @ md.C, Cr])
+        D = np.hstack([Drd @ md.D, Drw])
+        W = np.diag(np.concatenate([np.ones(md.B.shape[1]), nv]))
+        X = stein(A, B @ W @ B.T)
+        return np.diag(C @ X @ C.T + D @ W @ D.T).copy()
+    # PSD: disturbance part on the table's grid, noise part exact
+    z = np.exp(2j * np.pi * disturbance.freqs / loop.fs)
+    E = freqresp(Acl, Bd, Cr, Drd, z)                       # (nf, m, m)
+    dist = np.trapezoid(np.einsum("fij,fj->fi", np.abs(E) ** 2, disturbance.values),
+                        disturbance.freqs, axis=0)
+    X = stein(Acl, Bw @ np.diag(nv) @ Bw.T)
+    noise = np.diag(Cr @ X @ Cr.T + Drw @ np.diag(nv) @ Drw.T)
+    return dist + noise
+
+
+def minimum_variance(disturbance, loop: Loop, noise_var) -> np.ndarray:
+    """Smallest stationary variance of ``r`` any causal controller can reach, per mode.
+
+    Parameters
+    ----------
+    disturbance : DisturbanceModel or Psd (modes independent for a Psd).
+    loop : Loop; its ``delay`` sets the prediction horizon (og taken as 1).
+    noise_var : float or per mode, >= 0 (> 0 needed where the disturbance
+        spectrum has zeros).
+    """
+    m = _n_modes(disturbance)
+    nv = v.per_mode("noise_var", noise_var, m, allow_zero=True)
+    _check_rate(disturbance, loop)
+    if isinstance(disturbance, DisturbanceModel):
+        form = disturbance.innovation_form(nv)
+        acc = form.innovation_cov.copy()
+        h = np.eye(m)
+        Ak = np.eye(form.A.shape[0])
+        for _ in range(1, loop.delay):
+            h = form.C @ Ak @ form.K
+            acc += h @ form.innovation_cov @ h.T
+            Ak = Ak @ form.A
+        return np.diag(acc).copy() - nv
+    return np.array([_cepstral_bound(disturbance.freqs, disturbance.values[:, i], loop, nv[i])
+                     for i in range(m)])
+
+
+def _cepstral_bound(freqs, values, loop, noise_var, n_grid: int = 2**16) -> float:
+    """Cepstral (Kolmogorov-Szego) minimum-variance bound for one mode of a PSD table.
+
+    The two-sided discrete-time spectrum is ``Phi(w) = S(f) fs / 2 + noise_var``
+    with ``w = 2 pi f / fs``; its real cepstrum ``c_n`` gives ``sigma_e^2 = exp(c_0)``
+    and ``H = exp(sum_{n>=1} c_n z^{-n})``, whose coefficients follow the
+    recursion ``h_0 = 1``, ``h_j = (1/j) sum_{k=1}^{j} k c_k h_{j-k}``.
+    """
+    fs = loop.fs
+    grid = np.linspace(0.0, fs / 2, n_grid // 2 + 1)
+    uniform = freqs.size == grid.size and np.allclose(freqs, grid, rtol=0, atol=1e-12 * fs)
+    S = values if uniform else np.interp(grid, freqs, values)
+    phi = S * fs / 2 + noise_var
+    if np.any(phi <= 0):
+        raise LqgDesignError(
+            "noise_var must be > 0 where the disturbance PSD vanishes (log of zero spectrum)")
+    c = np.fft.irfft(np.log(phi), n=n_grid)
+    h = np.zeros(loop.delay)
+    h[0] = 1.0
+    for j in range(1, loop.delay):
+        k = np.arange(1, j + 1)
+        h[j] = np.sum(k * c[k] * h[j - k]) / j
+    return float(np.exp(c[0]) * np.sum(h**2) - noise_var)
+
+
+def _n_modes(disturbance) -> int:
+    if isinstance(disturbance, (DisturbanceModel, Psd)):
+        return disturbance.n_modes
+    raise LqgDesignError(
+        f"disturbance must be a DisturbanceModel or a Psd, got {type(disturbance).__name__}")
+
+
+def _check_rate(disturbance, loop) -> None:
+    if not isinstance(loop, Loop):
+        raise LqgDesignError(f"loop must be a Loop, got {type(loop).__name__}")
+    if abs(disturbance.fs - loop.fs) > 1e-9 * loop.fs:
+        raise LqgDesignError(
+            f"disturbance.fs ({disturbance.fs:g} Hz) must equal loop.fs ({loop.fs:g} Hz)")

@@ -1,0 +1,75 @@
+"""What every controller is: a discrete ``control.StateSpace`` from ``y`` to ``u``.
+
+``x_{k+1} = A x_k + B y_k``, ``u_k = C x_k + D y_k``, ``dt = 1 / fs``, as many
+outputs (commands) as inputs (measurements), one per mode.
+"""
+
+from __future__ import annotations
+
+import control
+import numpy as np
+
+from ..errors import LqgDesignError
+
+
+def as_statespace(A, B, C, D, fs, name: str | None = None) -> control.StateSpace:
+    """A controller ``StateSpace`` with named signals ``y[i]`` in and ``u[i]`` out."""
+    A, B, C, D = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (A, B, C, D))
+    m = D.shape[0]
+    kwargs = {"inputs": [f"y[{i}]" for i in range(m)], "outputs": [f"u[{i}]" for i in range(m)]}
+    if name:
+        kwargs["name"] = name
+    if A.size == 0:
+        A, B, C = np.zeros((0, 0)), np.zeros((0, m)), np.zeros((m, 0))
+    return control.ss(A, B, C, D, 1.0 / fs, **kwargs)
+
+
+def controller_matrices(controller, fs: float | None = None, n_modes: int | None = None):
+    """The matrices ``(A, B, C, D)`` of a controller, after checking what it is.
+
+    Raises
+    ------
+    LqgDesignError
+        If ``controller`` is not a discrete ``control.StateSpace`` with as many
+        inputs as outputs, whose ``dt`` is ``1 / fs`` (when ``fs`` is given) and
+        which has ``n_modes`` channels (when given).
+    """
+    if not isinstance(controller, control.StateSpace):
+        raise LqgDesignError(
+            f"controller must be a control.StateSpace, got {type(controller).__name__}")
+    dt = controller.dt
+    if dt is None or dt is True or dt == 0:
+        raise LqgDesignError("controller must be discrete-time with a numeric dt = 1/fs")
+    if fs is not None and abs(dt * fs - 1.0) > 1e-9:
+        raise LqgDesignError(
+            f"controller dt = {dt:g} s does not match the loop rate: dt must be 1/fs = "
+            f"{1.0 / fs:g} s")
+    if controller.ninputs != controller.noutputs:
+        raise LqgDesignError(
+            f"controller must have as many inputs as outputs (one per mode), got "
+            f"{controller.ninputs} inputs and {controller.noutputs} outputs")
+    if n_modes is not None and controller.ninputs != n_modes:
+        raise LqgDesignError(
+            f"controller has {controller.ninputs} channel(s), the disturbance {n_modes}")
+    mats = [np.asarray(getattr(controller, k), dtype=float) for k in "ABCD"]
+    n, m = mats[0].shape[0], controller.ninputs
+    mats[1] = mats[1].reshape(n, m)
+    mats[2] = mats[2].reshape(m, n)
+    if not all(np.all(np.isfinite(x)) for x in mats):
+        raise LqgDesignError("controller matrices must be finite")
+    return tuple(mats)
+
+
+def is_decoupled(controller) -> bool:
+    """True when every command depends on its own mode's measurement only."""
+    A, B, C, D = controller_matrices(controller)
+    m = D.shape[0]
+    if m == 1:
+        return True
+    from .._linalg import freqresp
+
+    z = np.exp(2j * np.pi * np.array([0.0137, 0.1, 0.231, 0.377, 0.5]))
+    H = freqresp(A, B, C, D, z)
+    off = H.copy()
+    off[:, np.arange(m), np.arange(m)] = 0
+    return bool(np.max(np.abs(off)) <= 1e-12 * max(np.max(np.abs(H)), 1e-300))

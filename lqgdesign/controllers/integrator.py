@@ -1,0 +1,37 @@
+"""The leaky integrator ``u_k = leak * u_{k-1} + gain * y_k``, one per mode."""
+
+from __future__ import annotations
+
+import control
+import numpy as np
+
+from .. import _validate as v
+from ..errors import LqgDesignError
+from .base import as_statespace
+
+
+def integrator(gain, leak=1.0, fs=None, n_modes: int | None = None) -> control.StateSpace:
+    """Leaky integrator controller, decoupled across modes.
+
+    ``u_k = leak * u_{k-1} + gain * y_k``: realised with state ``x_k = u_{k-1}`` as
+    ``A = leak``, ``B = gain``, ``C = leak``, ``D = gain`` (diagonal per mode), so
+    ``C(z) = gain / (1 - leak z^{-1})``.
+
+    Parameters
+    ----------
+    gain : float or sequence, > 0, one per mode or shared.
+    leak : float or sequence in (0, 1], one per mode or shared.
+    fs : float, loop rate in Hz (> 0); the controller's ``dt`` is ``1 / fs``.
+    n_modes : int, optional number of modes when ``gain`` and ``leak`` are scalars.
+    """
+    if fs is None:
+        raise LqgDesignError("fs (the loop rate in Hz, > 0) is required")
+    fs = v.positive("fs", fs)
+    sizes = {np.size(gain), np.size(leak)} - {1}
+    m = n_modes if n_modes is not None else (sizes.pop() if sizes else 1)
+    m = v.integer("n_modes", m, minimum=1)
+    g = v.per_mode("gain", gain, m)
+    lk = v.per_mode("leak", leak, m)
+    if np.any(lk > 1):
+        raise LqgDesignError(f"leak must be in (0, 1], got {leak!r}")
+    return as_statespace(np.diag(lk), np.diag(g), np.diag(lk), np.diag(g), fs, name="integrator")

@@ -1,0 +1,126 @@
+"""LQG regulator: the Kalman predictor of the disturbance under the loop's measurement.
+
+With the loop convention ``y_k = og (d_{k-delay+1} - u_{k-delay}) + w_k`` and no
+penalty on the command, the LQG command minimising ``E[r_{k+1}^2]`` is the
+prediction ``u_k = E[d_{k+1} | y_0 .. y_k]``. Since the controller knows its own
+past commands, it removes them from the measurement (the pseudo-open-loop
+measurement) ``p_k = y_k / og_a + u_{k-delay} = d_{k-delay+1} + w_k / og_a``,
+with ``og_a`` the optical gain the filter assumes.
+
+With ``s_k = x_{k-delay+1}`` the model seen by the filter is
+``s_{k+1} = A s_k + B v'_k``, ``p_k = C s_k + D v'_k + w_k / og_a`` (``v'`` white):
+process and measurement noise correlate through ``D``. The filter's Riccati
+equation has ``Q = B B^T``, ``R = D D^T + fudge * diag(noise_var / og_a^2)`` and
+``S = B D^T``; its stationary predictor is
+
+    sh_{k+1} = A sh_k + K (p_k - C sh_k),
+
+and, future noise being unpredictable, ``u_k = C A^{delay-1} sh_{k+1}``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+from .. import _validate as v
+from ..errors import LqgDesignError
+from ..loop import Loop
+from ..models import DisturbanceModel
+from ..riccati import RiccatiSolution, solve_filter_riccati
+from .base import as_statespace
+
+
+@dataclass(frozen=True, eq=False)
+class KalmanPredictor:
+    """The stationary Kalman predictor behind an LQG controller.
+
+    Attributes
+    ----------
+    model : the disturbance model the filter is built on.
+    delay : loop delay in frames.
+    og : (n_modes,) optical gain the filter assumes.
+    noise_var : (n_modes,) nominal measurement noise variance.
+    fudge : factor multiplying ``noise_var`` in the filter.
+    K : (n, n_modes) predictor gain.
+    horizon : (n_modes, n) ``C A^{delay-1}``, mapping ``sh_{k+1}`` to the command.
+    riccati : the Riccati solution (covariance, residual, method).
+    """
+
+    model: DisturbanceModel
+    delay: int
+    og: np.ndarray
+    noise_var: np.ndarray
+    fudge: float
+    K: np.ndarray
+    horizon: np.ndarray
+    riccati: RiccatiSolution
+
+
+def kalman_predictor(model: DisturbanceModel, loop: Loop, noise_var, fudge=1.0,
+                     og=1.0) -> KalmanPredictor:
+    """Kalman predictor of ``model`` under ``loop``'s measurement (see the module docstring).
+
+    Parameters
+    ----------
+    model : DisturbanceModel at the loop rate.
+    loop : Loop; its rate and delay are used, not its ``og``.
+    noise_var : float or per mode, > 0, variance of ``w`` in the measurement.
+    fudge : float > 0, multiplies ``noise_var`` in the filter (1 is nominal).
+    og : float or per mode, > 0, the optical gain the filter assumes.
+    """
+    if not isinstance(model, DisturbanceModel):
+        raise LqgDesignError(f"model must be a DisturbanceModel, got {type(model).__name__}")
+    if not isinstance(loop, Loop):
+        raise LqgDesignError(f"loop must be a Loop, got {type(loop).__name__}")
+    if abs(model.fs - loop.fs) > 1e-9 * loop.fs:
+        raise LqgDesignError(
+            f"model.fs ({model.fs:g} Hz) must equal loop.fs ({loop.fs:g} Hz)")
+    m = model.n_modes
+    nv = v.per_mode("noise_var", noise_var, m)
+    fudge = v.positive("fudge", fudge)
+    og_a = v.per_mode("og", og, m)
+    A, B, C, D = model.A, model.B, model.C, model.D
+    R = D @ D.T + fudge * np.diag(nv / og_a**2)
+    sol = solve_filter_riccati(A, C, B @ B.T, R, B @ D.T)
+    horizon = C @ np.linalg.matrix_power(A, loop.delay - 1)
+    return KalmanPredictor(model, loop.delay, og_a, nv, fudge, sol.K, horizon, sol)
+
+
+def lqg(model: DisturbanceModel, loop: Loop, noise_var, fudge=1.0, og=1.0) -> control.StateSpace:
+    """LQG controller from ``y`` to ``u`` built on ``model`` (see the module docstring).
+
+    The controller state is ``[sh_k; u_{k-1}; ...; u_{k-delay}]`` (model order plus
+    ``delay`` commands per mode)::
+
+        sh_{k+1} = (A - K C) sh_k + K u_{k-delay} + K G y_k,   G = diag(1 / og_a)
+        u_k      = M sh_{k+1},   M = C A^{delay-1}
+
+    Parameters are those of :func:`kalman_predictor`.
+    """
+    return lqg_from_predictor(kalman_predictor(model, loop, noise_var, fudge, og))
+
+
+def lqg_from_predictor(kp: KalmanPredictor) -> control.StateSpace:
+    """The controller ``StateSpace`` realising a :class:`KalmanPredictor`."""
+    A, C = kp.model.A, kp.model.C
+    n, m, d = A.shape[0], C.shape[0], kp.delay
+    K, M = kp.K, kp.horizon
+    G = np.diag(1.0 / kp.og)
+    N = n + d * m
+    last = slice(n + (d - 1) * m, n + d * m)
+    Ac = np.zeros((N, N))
+    Ac[:n, :n] = A - K @ C
+    Ac[:n, last] = K
+    Bc = np.zeros((N, m))
+    Bc[:n] = K @ G
+    # u_k = M sh_{k+1}: the first buffer slot receives it
+    Cc = M @ Ac[:n]
+    Dc = M @ Bc[:n]
+    Ac[n:n + m] = Cc
+    Bc[n:n + m] = Dc
+    for i in range(1, d):  # shift register u_{k-i} <- u_{k-i+1}
+        Ac[n + i * m:n + (i + 1) * m, n + (i - 1) * m:n + i * m] = np.eye(m)
+    return as_statespace(Ac, Bc, Cc, Dc, kp.model.fs, name="lqg")

@@ -1,0 +1,177 @@
+"""Discrete algebraic Riccati equation of the Kalman predictor, solved robustly.
+
+The filtering DARE with cross covariance solved here is
+
+    P = A P A^T + Q - (A P C^T + S)(C P C^T + R)^{-1}(A P C^T + S)^T,
+
+with the one-step predictor gain ``K = (A P C^T + S)(C P C^T + R)^{-1}``, the
+innovation covariance ``C P C^T + R`` and the predictor ``A - K C`` stable.
+
+scipy's ``solve_discrete_are`` is tried first; every answer is checked by its
+relative residual and by the stability of ``A - K C``. When the check fails
+(lightly damped poles near the unit circle, huge dynamic range, extreme fudge
+factors) the structured doubling algorithm (SDA) is run and polished by
+Newton-Hewer steps, each a Stein equation. If no candidate passes, a
+:class:`~lqgdesign.errors.RiccatiError` is raised rather than a poor answer
+returned.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+from .errors import RiccatiError
+
+#: relative residual below which scipy's answer is taken as it is
+GOOD_RESIDUAL = 1e-10
+#: relative residual above which no answer is accepted
+MAX_RESIDUAL = 1e-7
+
+
+@dataclass(frozen=True)
+class RiccatiSolution:
+    """Stabilising solution of the filtering DARE.
+
+    Attributes
+    ----------
+    P : ndarray (n, n)
+        One-step prediction error covariance.
+    K : ndarray (n, p)
+        Predictor gain ``(A P C^T + S)(C P C^T + R)^{-1}``.
+    innovation_cov : ndarray (p, p)
+        ``C P C^T + R``.
+    residual : float
+        Relative residual of the equation at ``P`` (Frobenius norms).
+    method : str
+        ``"scipy"`` or ``"sda"``, the route that produced ``P``.
+    """
+
+    P: np.ndarray
+    K: np.ndarray
+    innovation_cov: np.ndarray
+    residual: float
+    method: str
+
+
+def riccati_residual(A, C, Q, R, S, P) -> float:
+    """Relative residual of the filtering DARE at ``P``.
+
+    ``||P - A P A^T - Q + G (C P C^T + R)^{-1} G^T|| / (||P|| + ||A P A^T|| + ||Q|| + ||corr||)``
+    with ``G = A P C^T + S``, all Frobenius norms: 0 for an exact solution and
+    scale-free, so a windshake-dominated model and a noise-dominated one are
+    judged alike.
+    """
+    apa = A @ P @ A.T
+    G = A @ P @ C.T + S
+    corr = G @ np.linalg.solve(C @ P @ C.T + R, G.T)
+    res = P - apa - Q + corr
+    scale = np.linalg.norm(P) + np.linalg.norm(apa) + np.linalg.norm(Q) + np.linalg.norm(corr)
+    return float(np.linalg.norm(res) / scale) if scale > 0 else 0.0
+
+
+def solve_filter_riccati(A, C, Q, R, S=None) -> RiccatiSolution:
+    """Stabilising solution of the Kalman predictor's DARE (see module docstring).
+
+    Parameters
+    ----------
+    A : (n, n) state matrix.
+    C : (p, n) output matrix.
+    Q : (n, n) process noise covariance, symmetric positive semi-definite.
+    R : (p, p) measurement noise covariance, symmetric positive definite.
+    S : (n, p) cross covariance of process and measurement noise (default 0).
+
+    Raises
+    ------
+    RiccatiError
+        If no candidate has a relative residual below ``MAX_RESIDUAL`` with a
+        stable predictor ``A - K C``.
+    """
+    A, C, Q, R = (np.asarray(m, dtype=float) for m in (A, C, Q, R))
+    n, p = A.shape[0], C.shape[0]
+    S = np.zeros((n, p)) if S is None else np.asarray(S, dtype=float)
+    if not np.all(np.linalg.eigvalsh((R + R.T) / 2) > 0):
+        raise RiccatiError("measurement noise covariance R must be positive definite")
+
+    candidates = []
+    try:
+        P = sla.solve_discrete_are(A.T, C.T, Q, R, s=S)
+        candidates.append(_finish(A, C, Q, R, S, P, "scipy"))
+        if candidates[-1].residual <= GOOD_RESIDUAL and _stable(A, C, candidates[-1].K):
+            return candidates[-1]
+    except (np.linalg.LinAlgError, ValueError):
+        pass
+    try:
+        P = _sda(A, C, Q, R, S)
+        for _ in range(3):
+            candidates.append(_finish(A, C, Q, R, S, P, "sda"))
+            if candidates[-1].residual <= GOOD_RESIDUAL:
+                break
+            P = _newton_step(A, C, Q, R, S, candidates[-1].K)
+    except (np.linalg.LinAlgError, ValueError):
+        pass
+    good = [c for c in candidates if np.isfinite(c.residual) and _stable(A, C, c.K)]
+    if good:
+        best = min(good, key=lambda c: c.residual)
+        if best.residual <= MAX_RESIDUAL:
+            return best
+    worst = min((c.residual for c in candidates), default=float("nan"))
+    raise RiccatiError(
+        "no stabilising Riccati solution with relative residual <= "
+        f"{MAX_RESIDUAL:g} was found (best residual {worst:.3g}); check that the model is "
+        "stable and the measurement noise variance is > 0")
+
+
+def _finish(A, C, Q, R, S, P, method) -> RiccatiSolution:
+    P = (P + P.T) / 2
+    cov = C @ P @ C.T + R
+    K = np.linalg.solve(cov.T, (A @ P @ C.T + S).T).T
+    return RiccatiSolution(P, K, (cov + cov.T) / 2, riccati_residual(A, C, Q, R, S, P), method)
+
+
+def _stable(A, C, K) -> bool:
+    return bool(np.all(np.isfinite(K)) and np.max(np.abs(np.linalg.eigvals(A - K @ C))) < 1.0)
+
+
+def _sda(A, C, Q, R, S, max_iter: int = 200, tol: float = 1e-15) -> np.ndarray:
+    """Structured doubling algorithm on the dual control-form DARE.
+
+    The cross term is removed first: ``Ab = A - S R^{-1} C``, ``Qb = Q - S R^{-1} S^T``.
+    With ``A0 = Ab^T``, ``G0 = C^T R^{-1} C``, ``H0 = Qb`` it iterates
+    ``A+ = A W^{-1} A``, ``G+ = G + A W^{-1} G A^T``, ``H+ = H + A^T H W^{-1} A``,
+    ``W = I + G H``; ``H`` converges quadratically to ``P``.
+    """
+    SRi = np.linalg.solve(R.T, S.T).T
+    Ak = (A - SRi @ C).T
+    Hk = Q - SRi @ S.T
+    Hk = (Hk + Hk.T) / 2
+    Gk = C.T @ np.linalg.solve(R, C)
+    Gk = (Gk + Gk.T) / 2
+    eye = np.eye(A.shape[0])
+    for _ in range(max_iter):
+        W = eye + Gk @ Hk
+        WiA = np.linalg.solve(W, Ak)
+        WiG = np.linalg.solve(W, Gk)
+        A_next = Ak @ WiA
+        G_next = Gk + Ak @ WiG @ Ak.T
+        H_next = Hk + Ak.T @ Hk @ WiA
+        G_next, H_next = (G_next + G_next.T) / 2, (H_next + H_next.T) / 2
+        step = np.linalg.norm(H_next - Hk)
+        Ak, Gk, Hk = A_next, G_next, H_next
+        if not np.all(np.isfinite(Hk)):
+            raise np.linalg.LinAlgError("SDA diverged")
+        if step <= tol * np.linalg.norm(Hk):
+            break
+    return Hk
+
+
+def _newton_step(A, C, Q, R, S, K) -> np.ndarray:
+    """One Newton-Hewer step: the covariance of the predictor with gain ``K``.
+
+    Solves the Stein equation ``P = (A - K C) P (A - K C)^T + Q - S K^T - K S^T + K R K^T``.
+    """
+    Acl = A - K @ C
+    rhs = Q - S @ K.T - K @ S.T + K @ R @ K.T
+    return sla.solve_discrete_lyapunov(Acl, (rhs + rhs.T) / 2)

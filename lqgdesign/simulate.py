@@ -1,0 +1,125 @@
+"""Time-domain closed-loop simulation under the loop convention.
+
+All states and signals are zero before k = 0; for every frame k::
+
+    r_k = d_k - u_{k-1}
+    y_k = og_k (d_{k-delay+1} - u_{k-delay}) + w_k
+    u_k = controller(y_0 .. y_k),  clipped to +-saturation when given
+
+A linear loop (constant OG, no saturation) runs as one LTI system through a
+block (lifted) recursion, with no Python step per sample; a time-varying OG or a
+saturation runs the same equations frame by frame. With saturation the
+controller's internal state keeps its own, unclipped, command (no anti-windup).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _validate as v
+from ._linsim import lsim
+from .analysis.closed_loop import closed_loop_matrices
+from .controllers.base import controller_matrices
+from .errors import LqgDesignError
+from .loop import Loop
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationResult:
+    """Signals of a closed-loop run, each shaped like the disturbance given.
+
+    Attributes
+    ----------
+    residual : ``r_k = d_k - u_{k-1}`` (what the science camera sees).
+    command : ``u_k`` (after saturation, if any).
+    measurement : ``y_k``.
+    fs : frame rate in Hz.
+    """
+
+    residual: np.ndarray
+    command: np.ndarray
+    measurement: np.ndarray
+    fs: float
+
+    def rms(self) -> np.ndarray:
+        """Residual rms per mode (over the whole run)."""
+        r = self.residual.reshape(self.residual.shape[0], -1)
+        return np.sqrt(np.mean(r**2, axis=0))
+
+
+def simulate(controller, disturbance, loop: Loop, noise_var=0.0, *, noise=None, seed=None,
+             og=None, saturation=None) -> SimulationResult:
+    """Run the closed loop of ``controller`` on the disturbance series ``d``.
+
+    Parameters
+    ----------
+    controller : control.StateSpace from y to u, ``dt = 1 / loop.fs``.
+    disturbance : array (n_steps,) or (n_steps, n_modes), the noise-free ``d_k``.
+    loop : Loop (rate, delay, OG mismatch).
+    noise_var : float or per mode, >= 0: variance of the white noise ``w`` drawn
+        with ``seed``. Ignored (must stay 0) when ``noise`` is given.
+    noise : array shaped like ``disturbance``, an explicit noise series ``w_k``.
+    seed : None, int or numpy.random.Generator, for the noise draw.
+    og : array (n_steps,) or (n_steps, n_modes), > 0, a time-varying OG that
+        replaces ``loop.og``.
+    saturation : float or per mode, > 0: commands are clipped to ``+-saturation``.
+    """
+    if not isinstance(loop, Loop):
+        raise LqgDesignError(f"loop must be a Loop, got {type(loop).__name__}")
+    one_d = np.ndim(disturbance) == 1
+    d = v.series("disturbance", disturbance)
+    n_steps, m = d.shape
+    mats = controller_matrices(controller, fs=loop.fs, n_modes=m)
+    if noise is not None:
+        if np.any(np.asarray(noise_var) != 0):
+            raise LqgDesignError("give either noise_var or noise, not both")
+        w = v.series("noise", noise, n_modes=m)
+        if w.shape[0] != n_steps:
+            raise LqgDesignError(f"noise must have {n_steps} samples like disturbance, "
+                                 f"got {w.shape[0]}")
+    else:
+        sd = np.sqrt(v.per_mode("noise_var", noise_var, m, allow_zero=True))
+        w = v.rng(seed).standard_normal((n_steps, m)) * sd if np.any(sd) else np.zeros_like(d)
+    og_series = None
+    if og is not None:
+        og_series = v.series("og", og)
+        if og_series.shape[0] != n_steps or og_series.shape[1] not in (1, m):
+            raise LqgDesignError(
+                f"og must have shape ({n_steps},) or ({n_steps}, {m}), got {np.shape(og)}")
+        if np.any(og_series <= 0):
+            raise LqgDesignError("og must be > 0 at every sample")
+        og_series = np.broadcast_to(og_series, (n_steps, m))
+    sat = None if saturation is None else v.per_mode("saturation", saturation, m)
+
+    if og_series is None and sat is None:
+        cl = closed_loop_matrices(controller, loop)
+        out = lsim(cl.A, cl.B, cl.C, cl.D, np.hstack([d, w]))
+        r, u, y = out[:, :m], out[:, m:2 * m], out[:, 2 * m:]
+    else:
+        og_t = og_series if og_series is not None else np.broadcast_to(loop.og_vector(m), d.shape)
+        r, u, y = _step_by_step(mats, loop.delay, d, w, og_t, sat)
+    shape = (lambda a: a[:, 0].copy()) if one_d else (lambda a: np.ascontiguousarray(a))
+    return SimulationResult(shape(r), shape(u), shape(y), loop.fs)
+
+
+def _step_by_step(mats, delay, d, w, og_t, sat):
+    """The loop equations frame by frame (time-varying OG, saturation)."""
+    A, B, C, D = mats
+    n_steps, m = d.shape
+    x = np.zeros(A.shape[0])
+    u_hist = np.zeros((n_steps + delay, m))   # u_hist[k + delay] = u_k; zeros before 0
+    r, u, y = (np.empty((n_steps, m)) for _ in range(3))
+    for k in range(n_steps):
+        j = k - delay + 1
+        dk = d[j] if j >= 0 else 0.0
+        y[k] = og_t[k] * (dk - u_hist[k]) + w[k]
+        uk = C @ x + D @ y[k]
+        x = A @ x + B @ y[k]
+        if sat is not None:
+            uk = np.clip(uk, -sat, sat)
+        u[k] = uk
+        u_hist[k + delay] = uk
+        r[k] = d[k] - u_hist[k + delay - 1]
+    return r, u, y
