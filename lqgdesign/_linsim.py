@@ -35,7 +35,7 @@ def lsim(A, B, C, D, u, x0=None, block: int | None = None) -> np.ndarray:
     for i in range(1, L + 1):
         powers[i] = powers[i - 1] @ A
     CA = C @ powers[:L]                     # (L, p, n): C A^i
-    O = CA.reshape(L * p, n)
+    obs = CA.reshape(L * p, n)
     markov = np.concatenate([D[None], CA[:L - 1] @ B], axis=0)   # h_0 = D, h_i = C A^{i-1} B
     T = np.zeros((L, p, L, m))
     for i in range(L):
@@ -49,5 +49,5 @@ def lsim(A, B, C, D, u, x0=None, block: int | None = None) -> np.ndarray:
     for b in range(nb):
         X[b] = x
         x = AL @ x + drive[b]
-    y = X @ O.T + ub @ T.T                  # (nb, L p)
+    y = X @ obs.T + ub @ T.T                  # (nb, L p)
     return y.reshape(nb * L, p)[:n_steps]

@@ -73,7 +73,7 @@ class DisturbanceModel:
         if rho >= 1.0:
             raise UnstableError(
                 f"A must be stable (spectral radius < 1), got spectral radius {rho:.12g}")
-        for name, value in zip("ABCD", (A, B, C, D)):
+        for name, value in zip("ABCD", (A, B, C, D), strict=True):
             value.setflags(write=False)
             object.__setattr__(self, name, value)
         object.__setattr__(self, "fs", v.positive("fs", self.fs))

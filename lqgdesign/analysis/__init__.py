@@ -1,7 +1,23 @@
 """Analysis of a loop: closed loop, transfer functions, margins, variances, bounds."""
 
 from .closed_loop import ClosedLoop, closed_loop, closed_loop_matrices
+from .margins import Margins, is_stable, margins
+from .transfer import (
+    controller_response,
+    frequency_grid,
+    noise_system,
+    noise_transfer,
+    open_loop,
+    open_loop_system,
+    rejection,
+    rejection_system,
+    residual_psd,
+)
 from .variance import minimum_variance, residual_variance
 
-__all__ = ["ClosedLoop", "closed_loop", "closed_loop_matrices", "minimum_variance",
-           "residual_variance"]
+__all__ = [
+    "ClosedLoop", "Margins", "closed_loop", "closed_loop_matrices", "controller_response",
+    "frequency_grid", "is_stable", "margins", "minimum_variance", "noise_system",
+    "noise_transfer", "open_loop", "open_loop_system", "rejection", "rejection_system",
+    "residual_psd", "residual_variance",
+]

@@ -36,7 +36,7 @@ def to_rtc_form(controller: control.StateSpace):
 
 
 def from_rtc_form(A1, B1, C1, fs) -> control.StateSpace:
-    """The controller ``StateSpace`` of the RTC form ``s_k = A1 s_{k-1} + B1 y_k``, ``u_k = C1 s_k``."""
+    """Controller ``StateSpace`` of the RTC form ``s_k = A1 s_{k-1} + B1 y_k``, ``u_k = C1 s_k``."""
     fs = v.positive("fs", fs)
     A1, B1, C1 = v.matrix("A1", A1), v.matrix("B1", B1), v.matrix("C1", C1)
     n = A1.shape[0]

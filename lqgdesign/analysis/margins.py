@@ -1,0 +1,148 @@
+"""Stability and stability margins, from the frequency response of the open loop.
+
+For each mode of a decoupled controller, ``L(f) = og z^{-delay} C(z)`` is
+evaluated on a dense grid from 0 to fs/2 and every crossing is refined by
+root finding on the state-space response:
+
+* gain margins: the loop stays stable when the optical gain is scaled by a
+  factor ``k`` in ``(gain_margin_lower, gain_margin_upper)``; the bounds are
+  ``1 / |L|`` at the phase crossovers (``L`` real and negative), and are checked
+  against the closed-loop eigenvalues;
+* phase margin: the smallest rotation of ``L`` (lead or lag) that puts a gain
+  crossover ``|L| = 1`` on -1, ``|180 deg + arg L|`` wrapped, smallest over crossovers;
+* delay margin: the smallest extra delay (s) that puts a crossover on -1,
+  ``lag / (2 pi f_c)`` with ``lag = (arg L + 180 deg) mod 360 deg``;
+* modulus margin: ``min_f |1 + L(f)|``, the distance of the Nyquist locus to -1.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import brentq, minimize_scalar
+
+from .._linalg import freqresp
+from ..controllers.base import controller_matrices, is_decoupled
+from ..errors import LqgDesignError
+from ..loop import Loop
+from .closed_loop import closed_loop_matrices
+
+
+@dataclass(frozen=True)
+class Margins:
+    """Stability margins of one mode's loop (see the module docstring).
+
+    ``gain_margin_upper`` is ``inf`` and ``gain_margin_lower`` 0 when no phase
+    crossover limits them; ``phase_margin_deg`` and ``delay_margin_s`` are ``inf``
+    without gain crossover. ``stable`` refers to the nominal loop; the margins
+    of an unstable loop are reported as NaN.
+    """
+
+    stable: bool
+    gain_margin_upper: float
+    gain_margin_lower: float
+    phase_margin_deg: float
+    crossover_hz: float
+    delay_margin_s: float
+    delay_margin_frames: float
+    modulus_margin: float
+
+    @property
+    def og_range(self) -> tuple[float, float]:
+        """Interval of OG scaling factors keeping the loop stable."""
+        return (self.gain_margin_lower, self.gain_margin_upper)
+
+
+def is_stable(controller, loop: Loop) -> bool:
+    """True when the closed loop's spectral radius is below 1."""
+    return closed_loop_matrices(controller, loop).stable
+
+
+def margins(controller, loop: Loop, n_grid: int = 20001) -> list[Margins]:
+    """Margins of each mode, one :class:`Margins` per mode.
+
+    Raises
+    ------
+    LqgDesignError
+        If the controller couples modes (margins are then not per-loop quantities).
+    """
+    if not isinstance(loop, Loop):
+        raise LqgDesignError(f"loop must be a Loop, got {type(loop).__name__}")
+    A, B, C, D = controller_matrices(controller, fs=loop.fs)
+    if not is_decoupled(controller):
+        raise LqgDesignError("controller must be decoupled across modes for per-mode margins")
+    m = D.shape[0]
+    og = loop.og_vector(m)
+    out = []
+    for i in range(m):
+        sub = Loop(loop.fs, loop.delay, og[i])
+        sisoc = _siso(A, B[:, [i]], C[[i]], D[i, i])
+        out.append(_siso_margins(sisoc, sub, n_grid))
+    return out
+
+
+def _siso(A, b, c, d):
+    return (A, b, c, np.array([[d]]))
+
+
+def _siso_margins(mats, loop: Loop, n_grid: int) -> Margins:
+    import control
+
+    fs, og, dl = loop.fs, float(loop.og), loop.delay
+    ctrl = control.ss(*mats, 1.0 / fs)
+    stable = closed_loop_matrices(ctrl, loop).stable
+
+    def L(f):
+        f = np.atleast_1d(f)
+        z = np.exp(2j * np.pi * f / fs)
+        return og * z ** (-dl) * freqresp(*mats, z)[:, 0, 0]
+
+    f = np.unique(np.concatenate([np.linspace(0, fs / 2, n_grid),
+                                  np.geomspace(fs * 1e-7, fs / 2, n_grid // 4)]))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        Lf = L(f)
+    ok = np.isfinite(Lf)
+    f, Lf = f[ok], Lf[ok]
+
+    def crossings(values):
+        idx = np.nonzero(np.sign(values[:-1]) * np.sign(values[1:]) < 0)[0]
+        return idx
+
+    # phase crossovers: Im L = 0 with Re L < 0, plus the real end points
+    ks = []
+    for j in crossings(Lf.imag):
+        fc = brentq(lambda x: L(x)[0].imag, f[j], f[j + 1], xtol=1e-12 * fs)
+        val = L(fc)[0]
+        if val.real < 0:
+            ks.append(-1.0 / val.real)
+    for end in (0, -1):
+        if abs(Lf[end].imag) <= 1e-12 * max(abs(Lf[end]), 1e-300) and Lf[end].real < 0:
+            ks.append(-1.0 / Lf[end].real)
+    upper = min((k for k in ks if k > 1.0), default=np.inf)
+    lower = max((k for k in ks if k < 1.0), default=0.0)
+
+    # gain crossovers: the phase lag in [0, 2 pi) that would put L(fc) on -1
+    mag = np.abs(Lf) - 1.0
+    pm, fcross, dm = np.inf, np.nan, np.inf
+    for j in crossings(mag):
+        fc = brentq(lambda x: abs(L(x)[0]) - 1.0, f[j], f[j + 1], xtol=1e-12 * fs)
+        lag = (np.angle(L(fc)[0]) + np.pi) % (2 * np.pi)
+        if min(lag, 2 * np.pi - lag) < np.radians(pm):
+            pm, fcross = float(np.degrees(min(lag, 2 * np.pi - lag))), float(fc)
+        if fc > 0:
+            dm = min(dm, lag / (2 * np.pi * fc))
+
+    # modulus margin: grid minimum, refined
+    dist = np.abs(1.0 + Lf)
+    j = int(np.argmin(dist))
+    lo, hi = f[max(j - 1, 0)], f[min(j + 1, f.size - 1)]
+    mm = float(dist[j])
+    if hi > lo:
+        res = minimize_scalar(lambda x: abs(1.0 + L(x)[0]), bounds=(lo, hi), method="bounded",
+                              options={"xatol": 1e-10 * fs})
+        mm = min(mm, float(res.fun))
+    if not stable:
+        nan = float("nan")
+        return Margins(False, nan, nan, nan, nan, nan, nan, mm)
+    return Margins(True, float(upper), float(lower), pm, fcross, float(dm), float(dm * fs), mm)

@@ -1,0 +1,134 @@
+"""Loop transfer functions, evaluated from the state space (never from polynomials).
+
+With ``z = exp(2 j pi f / fs)`` and the controller ``C(z)`` from ``y`` to ``u``:
+
+* open loop        ``L(z) = og z^{-delay} C(z)``
+* rejection        ``E(z) = (I + z^{-delay} C(z) og)^{-1}``   (``d`` to ``r``)
+* noise transfer   ``N(z) = -z^{-1} E(z) C(z)``                (``w`` to ``r``)
+
+Arrays are returned with shape (n_freqs,) for one mode and
+(n_freqs, n_modes, n_modes) otherwise. The ``*_system`` functions return the
+same transfer functions as ``control.StateSpace`` objects.
+"""
+
+from __future__ import annotations
+
+import control
+import numpy as np
+
+from .. import _validate as v
+from .._linalg import freqresp
+from ..controllers.base import controller_matrices
+from ..errors import LqgDesignError
+from ..loop import Loop
+from .closed_loop import closed_loop_matrices
+
+
+def frequency_grid(fs, n: int = 4096, fmin: float | None = None) -> np.ndarray:
+    """A grid for Bode plots: ``n`` log-spaced points from ``fmin`` (default fs/1e5) to fs/2."""
+    fs = v.positive("fs", fs)
+    fmin = fs * 1e-5 if fmin is None else v.positive("fmin", fmin)
+    if fmin >= fs / 2:
+        raise LqgDesignError(f"fmin must be < fs/2 = {fs / 2:g} Hz, got {fmin:g}")
+    return np.geomspace(fmin, fs / 2, v.integer("n", n, minimum=2))
+
+
+def controller_response(controller, freqs, fs=None) -> np.ndarray:
+    """``C(z)`` at ``freqs`` (Hz), shape (n_freqs, n_modes, n_modes)."""
+    A, B, C, D = controller_matrices(controller, fs=fs)
+    fs = 1.0 / controller.dt
+    return freqresp(A, B, C, D, np.exp(2j * np.pi * _freqs(freqs, fs) / fs))
+
+
+def open_loop(controller, loop: Loop, freqs) -> np.ndarray:
+    """``L(f) = og z^{-delay} C(z)``."""
+    Cz, zd, og = _pieces(controller, loop, freqs)
+    return _squeeze(og[None, :, None] * zd[:, None, None] * Cz)
+
+
+def rejection(controller, loop: Loop, freqs) -> np.ndarray:
+    """``E(f) = (I + z^{-delay} C(z) og)^{-1}``, from ``d`` to ``r``."""
+    Cz, zd, og = _pieces(controller, loop, freqs)
+    return _squeeze(_rejection(Cz, zd, og))
+
+
+def noise_transfer(controller, loop: Loop, freqs) -> np.ndarray:
+    """``N(f) = -z^{-1} E(z) C(z)``, from the measurement noise ``w`` to ``r``."""
+    Cz, zd, og = _pieces(controller, loop, freqs)
+    z1 = np.exp(-2j * np.pi * _freqs(freqs, loop.fs) / loop.fs)
+    return _squeeze(-z1[:, None, None] * (_rejection(Cz, zd, og) @ Cz))
+
+
+def rejection_system(controller, loop: Loop) -> control.StateSpace:
+    """``E`` as a ``control.StateSpace`` (from ``d`` to ``r``)."""
+    return _ss(closed_loop_matrices(controller, loop).block("r", "d"), loop, "rejection")
+
+
+def noise_system(controller, loop: Loop) -> control.StateSpace:
+    """``N`` as a ``control.StateSpace`` (from ``w`` to ``r``)."""
+    return _ss(closed_loop_matrices(controller, loop).block("r", "w"), loop, "noise_transfer")
+
+
+def open_loop_system(controller, loop: Loop) -> control.StateSpace:
+    """``L = og z^{-delay} C`` as a ``control.StateSpace`` (the controller, then the delay)."""
+    Ac, Bc, Cc, Dc = controller_matrices(controller, fs=loop.fs)
+    n, m, dl = Ac.shape[0], Dc.shape[0], loop.delay
+    N = n + dl * m
+    A = np.zeros((N, N))
+    A[:n, :n] = Ac
+    A[n:n + m, :n] = Cc
+    A[n + m:, n:N - m] = np.eye((dl - 1) * m)
+    B = np.vstack([Bc, Dc, np.zeros(((dl - 1) * m, m))])
+    C = np.zeros((m, N))
+    C[:, N - m:] = np.diag(loop.og_vector(m))
+    return control.ss(A, B, C, np.zeros((m, m)), 1.0 / loop.fs, name="open_loop")
+
+
+def _pieces(controller, loop, freqs):
+    if not isinstance(loop, Loop):
+        raise LqgDesignError(f"loop must be a Loop, got {type(loop).__name__}")
+    f = _freqs(freqs, loop.fs)
+    Cz = controller_response(controller, f, fs=loop.fs)
+    zd = np.exp(-2j * np.pi * f * loop.delay / loop.fs)
+    return Cz, zd, loop.og_vector(Cz.shape[1])
+
+
+def _rejection(Cz, zd, og):
+    m = Cz.shape[1]
+    return np.linalg.inv(np.eye(m) + zd[:, None, None] * Cz * og[None, None, :])
+
+
+def _squeeze(H):
+    return H[:, 0, 0] if H.shape[1] == 1 and H.shape[2] == 1 else H
+
+
+def _ss(mats, loop, name):
+    return control.ss(*mats, 1.0 / loop.fs, name=name)
+
+
+def _freqs(freqs, fs):
+    f = v.matrix("freqs", freqs, ndim=1)
+    if np.any(f < 0) or np.any(f > fs / 2 * (1 + 1e-12)):
+        raise LqgDesignError(f"freqs must lie in [0, fs/2] = [0, {fs / 2:g}] Hz")
+    return f
+
+
+def residual_psd(controller, disturbance, loop: Loop, noise_var, freqs) -> np.ndarray:
+    """One-sided PSD of ``r`` at ``freqs``, shape (n_freqs, n_modes), units^2/Hz.
+
+    ``S_r,i = sum_j |E_ij|^2 S_d,j + sum_j |N_ij|^2 (2 noise_var_j / fs)``, with the
+    disturbance modes taken as independent and ``S_d`` the model's PSD.
+    """
+    f = _freqs(freqs, loop.fs)
+    Cz, zd, og = _pieces(controller, loop, f)
+    m = Cz.shape[1]
+    nv = v.per_mode("noise_var", noise_var, m, allow_zero=True)
+    if disturbance.n_modes != m:
+        raise LqgDesignError(f"controller has {m} channel(s), the disturbance "
+                             f"{disturbance.n_modes}")
+    E = _rejection(Cz, zd, og)
+    z1 = np.exp(-2j * np.pi * f / loop.fs)
+    N = -z1[:, None, None] * (E @ Cz)
+    Sd = disturbance.psd(f)
+    return (np.einsum("fij,fj->fi", np.abs(E) ** 2, Sd)
+            + np.einsum("fij,j->fi", np.abs(N) ** 2, 2.0 * nv / loop.fs))

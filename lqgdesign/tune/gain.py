@@ -1,0 +1,67 @@
+"""Integrator gain optimisation: the gain that minimises the residual variance."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from .. import _validate as v
+from ..analysis.margins import margins
+from ..analysis.variance import residual_variance
+from ..controllers.integrator import integrator
+from ..errors import LqgDesignError
+from ..loop import Loop
+
+
+def best_integrator_gain(disturbance, loop: Loop, noise_var=0.0, leak=1.0,
+                         n_grid: int = 60) -> np.ndarray:
+    """Per-mode integrator gain minimising the exact residual variance.
+
+    The stable gains at ``leak`` form an interval ``(0, g_max)``: the open loop
+    scales linearly with the gain, so ``g_max`` is a small reference gain times
+    its upper gain margin. The variance is scanned on ``n_grid`` gains in that
+    interval and the best one refined by bounded scalar minimisation.
+
+    Returns
+    -------
+    ndarray (n_modes,) of gains.
+    """
+    if not isinstance(loop, Loop):
+        raise LqgDesignError(f"loop must be a Loop, got {type(loop).__name__}")
+    m = disturbance.n_modes
+    nv = v.per_mode("noise_var", noise_var, m, allow_zero=True)
+    lk = v.per_mode("leak", leak, m)
+    og = loop.og_vector(m)
+    gains = np.empty(m)
+    for i in range(m):
+        sub_loop = Loop(loop.fs, loop.delay, og[i])
+        sub = _mode(disturbance, i)
+        g_ref = 1e-3  # small enough to be stable at any delay
+        g_max = g_ref * margins(integrator(g_ref, lk[i], fs=loop.fs), sub_loop)[0].gain_margin_upper
+        g_max = min(g_max, 10.0)
+
+        def cost(g, sub=sub, sub_loop=sub_loop, i=i):
+            c = integrator(g, lk[i], fs=loop.fs)
+            return float(residual_variance(c, sub, sub_loop, nv[i])[0])
+
+        grid = g_max * np.linspace(0.01, 0.99, n_grid)
+        vals = np.array([cost(g) for g in grid])
+        j = int(np.argmin(vals))
+        lo, hi = grid[max(j - 1, 0)], grid[min(j + 1, n_grid - 1)]
+        res = minimize_scalar(cost, bounds=(lo, hi), method="bounded",
+                              options={"xatol": 1e-6 * g_max})
+        gains[i] = res.x if res.fun <= vals[j] else grid[j]
+    return gains
+
+
+def _mode(disturbance, i):
+    """One mode of a disturbance (model rows or PSD column)."""
+    from ..models import DisturbanceModel, Psd
+
+    if isinstance(disturbance, DisturbanceModel):
+        return DisturbanceModel(disturbance.A, disturbance.B, disturbance.C[[i]],
+                                disturbance.D[[i]], disturbance.fs)
+    if isinstance(disturbance, Psd):
+        return Psd(disturbance.freqs, disturbance.values[:, i], disturbance.fs)
+    raise LqgDesignError(
+        f"disturbance must be a DisturbanceModel or a Psd, got {type(disturbance).__name__}")
