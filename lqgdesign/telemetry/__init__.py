@@ -1,0 +1,15 @@
+"""Closed-loop telemetry: the record, pseudo-open-loop reconstruction, PSD estimation, files.
+
+``Telemetry(y, u, fs, delay, og_est, units)`` holds measurements and commands
+recorded under the toolbox's loop convention; ``.pol()`` reconstructs the
+pseudo-open-loop disturbance, ``.psd()`` estimates its Welch PSD as a
+:class:`~lqgdesign.Psd`, ``.save(path)`` / ``Telemetry.load(path)`` write and read
+``.fits`` or ``.npz`` files.
+"""
+
+from .container import Telemetry
+from .io import FORMAT_NAME, FORMAT_VERSION, load_telemetry, save_telemetry
+from .spectra import default_nperseg, welch_psd
+
+__all__ = ["FORMAT_NAME", "FORMAT_VERSION", "Telemetry", "default_nperseg", "load_telemetry",
+           "save_telemetry", "welch_psd"]

@@ -1,0 +1,199 @@
+"""The closed-loop telemetry record and its pseudo-open-loop (POL) reconstruction.
+
+Telemetry is recorded under the loop convention of the toolbox (design note,
+``lqgdesign.loop``)::
+
+    y_k = og * (d_{k-delay+1} - u_{k-delay}) + w_k,   u_k computed at the end of frame k,
+
+so adding the command back to the measurement, rescaled by the estimated
+optical gain, gives the pseudo-open-loop measurement (the "POLC" idea of
+B. L. Ellerbroek and C. R. Vogel, "Simulations of closed-loop wavefront
+reconstruction for multiconjugate adaptive optics on giant telescopes",
+Proc. SPIE 5169, 2003)::
+
+    p_k = y_k / og_est + u_{k-delay}
+        = (og / og_est) (d_{k-delay+1} - u_{k-delay}) + u_{k-delay} + w_k / og_est,
+
+which is ``d_{k-delay+1} + w_k / og`` when ``og_est == og``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import _validate as v
+from ..errors import LqgDesignError
+from ..loop import Loop
+from ..models import Psd
+from ..simulate import SimulationResult
+from .spectra import welch_psd
+
+_SIGNALS = ("pol", "measurements", "commands")
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class Telemetry:
+    """Closed-loop telemetry: measurements ``y_k`` and commands ``u_k`` of one loop.
+
+    Parameters
+    ----------
+    measurements : array (n_steps,) or (n_steps, n_modes), finite: ``y_k``, the
+        reconstructed (OG-compensated) measurement of frame k, in ``units``.
+    commands : array of the same shape, finite: ``u_k``, the command computed at
+        the end of frame k from ``y_0 .. y_k``, in ``units``.
+    fs : float, frame rate in Hz (> 0).
+    delay : int, total loop delay in frames (>= 1; MICADO: 2), as in
+        ``y_k = og (d_{k-delay+1} - u_{k-delay}) + w_k``.
+    og_est : float or sequence of n_modes floats (> 0): the optical gain the POL
+        reconstruction divides by (1: the reconstructor's gain is taken as right).
+    units : str, non-empty printable ASCII without leading or trailing spaces (it
+        goes into a FITS header, which strips them), e.g. "mas".
+
+    Attributes
+    ----------
+    measurements, commands : read-only float64 arrays, shaped as given (n_steps >= delay + 1).
+    og_est : read-only float64 array (n_modes,), the scalar broadcast to every mode.
+    """
+
+    measurements: np.ndarray
+    commands: np.ndarray
+    fs: float
+    delay: int = 2
+    og_est: np.ndarray = 1.0
+    units: str = "mas"
+
+    def __post_init__(self):
+        fs = v.positive("fs", self.fs)
+        delay = v.integer("delay", self.delay, minimum=1)
+        y = v.series("measurements", self.measurements, min_length=delay + 1)
+        u = v.series("commands", self.commands)
+        if np.shape(self.commands) != np.shape(self.measurements):
+            raise LqgDesignError(
+                f"commands must have the same shape as measurements {np.shape(self.measurements)},"
+                f" got {np.shape(self.commands)}")
+        if y.shape[1] == 0:
+            raise LqgDesignError("measurements must have at least one mode (column), "
+                                 f"got shape {np.shape(self.measurements)}")
+        og_est = v.per_mode("og_est", self.og_est, y.shape[1])
+        units = self.units
+        if not isinstance(units, str) or not units or units != units.strip() \
+                or not units.isascii() or not units.isprintable():
+            raise LqgDesignError("units must be a non-empty printable ASCII string without "
+                                 f"leading or trailing spaces, such as 'mas', got {units!r}")
+        one_d = np.ndim(self.measurements) == 1
+        y, u = (np.array(a[:, 0] if one_d else a, dtype=float) for a in (y, u))
+        for arr in (y, u, og_est):
+            arr.setflags(write=False)
+        for name, value in (("measurements", y), ("commands", u), ("fs", fs),
+                            ("delay", delay), ("og_est", og_est), ("units", units)):
+            object.__setattr__(self, name, value)
+
+    @classmethod
+    def from_simulation(cls, result: SimulationResult, loop: Loop, og_est=1.0,
+                        units: str = "mas") -> Telemetry:
+        """The telemetry ``(y, u)`` of a run of :func:`lqgdesign.simulate` on ``loop``.
+
+        The loop's true ``og`` is not recorded (real telemetry does not know it);
+        ``og_est`` is what the POL reconstruction will assume.
+        """
+        if not isinstance(result, SimulationResult):
+            raise LqgDesignError(
+                f"result must be a lqgdesign.SimulationResult, got {type(result).__name__}")
+        if not isinstance(loop, Loop):
+            raise LqgDesignError(f"loop must be a lqgdesign.Loop, got {type(loop).__name__}")
+        if result.fs != loop.fs:
+            raise LqgDesignError(
+                f"loop.fs ({loop.fs:g} Hz) must equal the simulation's rate result.fs "
+                f"({result.fs:g} Hz)")
+        return cls(result.measurement, result.command, fs=loop.fs, delay=loop.delay,
+                   og_est=og_est, units=units)
+
+    # -- shape ---------------------------------------------------------------------------
+
+    @property
+    def n_steps(self) -> int:
+        """Number of frames recorded."""
+        return self.measurements.shape[0]
+
+    @property
+    def n_modes(self) -> int:
+        """Number of modes (1 for a 1-D record)."""
+        return 1 if self.measurements.ndim == 1 else self.measurements.shape[1]
+
+    def __repr__(self) -> str:
+        return (f"Telemetry(n_steps={self.n_steps}, n_modes={self.n_modes}, fs={self.fs:g}, "
+                f"delay={self.delay}, og_est={self.og_est.tolist()}, units={self.units!r})")
+
+    # -- pseudo-open loop ------------------------------------------------------------------
+
+    def pol(self) -> np.ndarray:
+        """Pseudo-open-loop measurements, one row per reconstructable frame.
+
+        ``p_k = y_k / og_est + u_{k-delay}`` for ``k = delay .. n_steps - 1``; the
+        first ``delay`` frames would need commands from before the record and
+        are dropped (not zero-filled). Row ``i`` is ``p_{i+delay}`` and estimates
+        the disturbance ``d_{i+1}`` (frame ``i + 1``, see :meth:`pol_indices`)::
+
+            pol[i] = (og / og_est) (d_{i+1} - u_i) + u_i + w_{i+delay} / og_est
+
+        i.e. ``d_{i+1} + w_{i+delay} / og`` when ``og_est`` equals the true ``og``.
+
+        Returns
+        -------
+        array (n_steps - delay,) or (n_steps - delay, n_modes), like ``measurements``.
+        """
+        og = self.og_est[0] if self.measurements.ndim == 1 else self.og_est
+        return self.measurements[self.delay:] / og + self.commands[:-self.delay]
+
+    def pol_indices(self) -> np.ndarray:
+        """Index j of the disturbance d_j each POL row estimates: 1 .. n_steps - delay."""
+        return np.arange(1, self.n_steps - self.delay + 1)
+
+    def pol_times(self) -> np.ndarray:
+        """Time in seconds, from the start of frame 0, of the frames :meth:`pol_indices` names."""
+        return self.pol_indices() / self.fs
+
+    # -- spectra ----------------------------------------------------------------------------
+
+    def psd(self, signal: str = "pol", *, nperseg=None, window="hann", overlap=0.5,
+            detrend="constant") -> Psd:
+        """One-sided Welch PSD, in ``units``^2/Hz on [0, fs/2], of the POL or a raw signal.
+
+        Parameters
+        ----------
+        signal : "pol" (default, :meth:`pol`), "measurements" or "commands".
+        nperseg, window, overlap, detrend : as :func:`lqgdesign.telemetry.welch_psd`
+            (default: Hann window, 1024-sample segments at 500 Hz clipped to the
+            record, 50 % overlap, segment mean removed).
+
+        Returns
+        -------
+        Psd, usable by :func:`lqgdesign.residual_variance` and
+        :func:`lqgdesign.minimum_variance`.
+        """
+        if signal not in _SIGNALS:
+            raise LqgDesignError(f"signal must be one of {_SIGNALS}, got {signal!r}")
+        x = {"pol": self.pol, "measurements": lambda: self.measurements,
+             "commands": lambda: self.commands}[signal]()
+        if x.shape[0] < 2:
+            raise LqgDesignError(
+                f"the {signal} record has {x.shape[0]} sample(s); a PSD needs at least 2")
+        return welch_psd(x, self.fs, nperseg=nperseg, window=window, overlap=overlap,
+                         detrend=detrend)
+
+    # -- files ------------------------------------------------------------------------------
+
+    def save(self, path) -> None:
+        """Write to ``path`` (``.fits`` or ``.npz``) atomically (:mod:`lqgdesign.telemetry.io`)."""
+        from .io import save_telemetry
+
+        save_telemetry(self, path)
+
+    @classmethod
+    def load(cls, path) -> Telemetry:
+        """Read a file written by :meth:`save`; raises :class:`~lqgdesign.DataFileError` if bad."""
+        from .io import load_telemetry
+
+        return load_telemetry(path)

@@ -1,0 +1,292 @@
+"""Telemetry files: FITS (the AO convention) and NumPy ``.npz``, chosen by suffix.
+
+FITS layout (format ``lqgdesign-telemetry``, version 1), readable by any FITS tool:
+
+- primary HDU, no data; header ``LQGFMT``, ``LQGVER``, ``FS`` [Hz], ``DELAY``
+  [frames], ``NSTEPS``, ``NMODES``, ``UNITS`` and ``OGEST1 .. OGESTn`` (the
+  estimated optical gain per mode), each with a comment, and COMMENT cards
+  stating the loop convention;
+- image HDU ``MEASUREMENTS``: ``y_k``, float64, shape (n_steps,) or
+  (n_steps, n_modes) (FITS axes NAXIS1 = n_modes, NAXIS2 = n_steps), ``BUNIT``;
+- image HDU ``COMMANDS``: ``u_k``, same shape.
+
+Every HDU carries ``CHECKSUM``/``DATASUM`` (FITS checksum convention), checked on
+reading, so a flipped byte or a cut file is refused rather than read as data.
+
+NPZ layout: arrays ``measurements``, ``commands`` and 0-d metadata arrays
+``format``, ``version``, ``fs``, ``delay``, ``units``, ``n_modes``, with
+``og_est`` (n_modes,); no object arrays (read with ``allow_pickle=False``).
+
+Writing goes to a temporary file in the target's folder, then ``os.replace``:
+a failed save leaves no partial file (and an existing file untouched).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import stat
+import tempfile
+import warnings
+
+import numpy as np
+from astropy.io import fits
+from astropy.utils.exceptions import AstropyWarning
+
+from ..errors import DataFileError, LqgDesignError
+from .container import Telemetry
+
+FORMAT_NAME = "lqgdesign-telemetry"
+FORMAT_VERSION = 1
+SUFFIXES = (".fits", ".npz")
+
+_NPZ_KEYS = ("format", "version", "measurements", "commands", "fs", "delay", "og_est",
+             "units", "n_modes")
+
+
+def save_telemetry(telemetry: Telemetry, path) -> None:
+    """Write ``telemetry`` to ``path``; the suffix (``.fits`` or ``.npz``) picks the format.
+
+    Raises
+    ------
+    LqgDesignError
+        Unknown suffix, or the file cannot be written (the message names ``path``);
+        nothing is left at ``path`` in that case (an existing file is kept).
+    """
+    if not isinstance(telemetry, Telemetry):
+        raise LqgDesignError(f"telemetry must be a Telemetry, got {type(telemetry).__name__}")
+    path, kind = _path_kind(path)
+    writer = _write_fits if kind == ".fits" else _write_npz
+    _atomic_write(path, lambda f: writer(telemetry, f))
+
+
+def load_telemetry(path) -> Telemetry:
+    """Read a telemetry file written by :func:`save_telemetry` (or by any tool, same layout).
+
+    Raises
+    ------
+    DataFileError
+        The file is missing, unreadable, truncated or corrupt, lacks a key, or
+        holds wrong shapes, non-finite samples or out-of-range metadata.
+    LqgDesignError
+        Unknown suffix.
+    """
+    path, kind = _path_kind(path)
+    if not os.path.isfile(path):
+        raise DataFileError(f"path {path!r}: no such file")
+    fields = _read_fits(path) if kind == ".fits" else _read_npz(path)
+    y, u = fields.pop("measurements"), fields.pop("commands")
+    n_modes = fields.pop("n_modes")
+    n_steps = fields.pop("n_steps", y.shape[0])
+    if y.ndim not in (1, 2) or y.shape != u.shape:
+        raise DataFileError(f"path {path!r}: measurements {y.shape} and commands {u.shape} "
+                            "must share one shape (n_steps,) or (n_steps, n_modes)")
+    if (1 if y.ndim == 1 else y.shape[1]) != n_modes or y.shape[0] != n_steps:
+        raise DataFileError(f"path {path!r}: data of shape {y.shape} disagree with the "
+                            f"metadata n_steps={n_steps}, n_modes={n_modes}")
+    try:
+        return Telemetry(y, u, **fields)
+    except LqgDesignError as exc:
+        raise DataFileError(f"path {path!r}: {exc}") from None
+
+
+# -- paths and atomic writing -------------------------------------------------------------
+
+def _path_kind(path) -> tuple[str, str]:
+    try:
+        path = os.fspath(path)
+    except TypeError:
+        raise LqgDesignError(f"path must be a str or os.PathLike, got {path!r}") from None
+    if isinstance(path, bytes):
+        path = os.fsdecode(path)
+    kind = os.path.splitext(path)[1].lower()
+    if kind not in SUFFIXES:
+        raise LqgDesignError(
+            f"path {path!r} must end in one of {', '.join(SUFFIXES)} (the suffix picks the format)")
+    return path, kind
+
+
+def _atomic_write(path: str, write) -> None:
+    """``write(file)`` into a temporary file next to ``path``, then rename it onto ``path``."""
+    folder = os.path.dirname(os.path.abspath(path))
+    try:
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix="." + os.path.basename(path) + ".",
+                                   suffix=".part")
+    except OSError as exc:
+        raise LqgDesignError(f"cannot write path {path!r}: {exc}") from None
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        # mkstemp makes the file private (0600); give it the mode a plain open() would
+        # have had (an existing file's mode, else rw for the owner, read for the others).
+        try:
+            mode = stat.S_IMODE(os.stat(path).st_mode)
+        except FileNotFoundError:
+            mode = 0o644
+        os.chmod(tmp, mode)
+        os.replace(tmp, path)
+    except BaseException as exc:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        if isinstance(exc, OSError):
+            raise LqgDesignError(f"cannot write path {path!r}: {exc}") from None
+        raise
+
+
+# -- FITS ---------------------------------------------------------------------------------
+
+def _write_fits(tel: Telemetry, f) -> None:
+    hdr = fits.Header()
+    hdr["LQGFMT"] = (FORMAT_NAME, "file layout: lqgdesign closed-loop telemetry")
+    hdr["LQGVER"] = (FORMAT_VERSION, "version of the file layout")
+    hdr["FS"] = (tel.fs, "[Hz] frame rate")
+    hdr["DELAY"] = (tel.delay, "[frames] total loop delay")
+    hdr["NSTEPS"] = (tel.n_steps, "number of frames recorded")
+    hdr["NMODES"] = (tel.n_modes, "number of modes (columns)")
+    hdr["UNITS"] = (tel.units, "units of measurements and commands")
+    for i, og in enumerate(tel.og_est, start=1):
+        key = f"OGEST{i}" if i < 1000 else f"HIERARCH OGEST{i}"
+        hdr[key] = (float(og), f"estimated optical gain of mode {i} (POL)")
+    hdr.add_comment("y_k = og (d_{k-DELAY+1} - u_{k-DELAY}) + w_k; u_k from y_0..y_k.")
+    hdr.add_comment("POL: p_k = y_k / OGEST + u_{k-DELAY} estimates d_{k-DELAY+1}.")
+    _check_exact(hdr, tel)
+    hdus = [fits.PrimaryHDU(header=hdr)]
+    for name, data, what in (("MEASUREMENTS", tel.measurements, "y_k, measurement of frame k"),
+                             ("COMMANDS", tel.commands, "u_k, command at end of frame k")):
+        hdu = fits.ImageHDU(np.ascontiguousarray(data, dtype=np.float64), name=name)
+        hdu.header["BUNIT"] = (tel.units, "data units")
+        hdu.header.add_comment(what)
+        hdus.append(hdu)
+    fits.HDUList(hdus).writeto(f, checksum=True)
+
+
+def _check_exact(hdr: fits.Header, tel: Telemetry) -> None:
+    """Refuse a float the 20-character FITS value field would round (bit-exact round trips)."""
+    values = [("FS", tel.fs)] + [(f"OGEST{i}", og) for i, og in enumerate(tel.og_est, 1)]
+    for key, value in values:
+        card = hdr.cards[key]
+        if fits.Card.fromstring(card.image).value != value:
+            raise LqgDesignError(f"{key} = {value!r} cannot be stored exactly in a FITS header "
+                                 "(use .npz, or a value with fewer digits)")
+
+
+def _read_fits(path: str) -> dict:
+    try:
+        # Astropy reports a cut file or a checksum mismatch as a warning: make it an error.
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", AstropyWarning)
+            with fits.open(path, memmap=False, lazy_load_hdus=False, checksum=True) as hdul:
+                hdr = hdul[0].header.copy()
+                names = [h.name for h in hdul]
+                arrays = {}
+                for name in ("MEASUREMENTS", "COMMANDS"):
+                    if name not in names:
+                        raise DataFileError(f"path {path!r}: no {name} HDU (found {names})")
+                    data = hdul[name].data
+                    if data is None or data.dtype.kind not in "biuf":
+                        raise DataFileError(f"path {path!r}: HDU {name} holds no real array")
+                    arrays[name.lower()] = np.array(data, dtype=np.float64)
+    except DataFileError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - anything astropy cannot read is a bad file
+        raise DataFileError(f"path {path!r} is not a readable FITS file: "
+                            f"{type(exc).__name__}: {exc}") from None
+    _check_format(path, hdr.get("LQGFMT"), hdr.get("LQGVER"), "LQGFMT", "LQGVER")
+    missing = [k for k in ("FS", "DELAY", "NSTEPS", "NMODES", "UNITS") if k not in hdr]
+    if missing:
+        raise DataFileError(f"path {path!r}: header lacks {', '.join(missing)}")
+    n_modes = _int(path, "NMODES", hdr["NMODES"], 1)
+    og_keys = [f"OGEST{i}" for i in range(1, n_modes + 1)]
+    missing = [k for k in og_keys if k not in hdr]
+    if missing:
+        raise DataFileError(f"path {path!r}: header lacks {', '.join(missing[:5])}"
+                            f"{' ...' if len(missing) > 5 else ''} (one OGESTi per mode)")
+    return dict(arrays, fs=_real(path, "FS", hdr["FS"]),
+                delay=_int(path, "DELAY", hdr["DELAY"], 1),
+                n_steps=_int(path, "NSTEPS", hdr["NSTEPS"], 1), n_modes=n_modes,
+                og_est=np.array([_real(path, k, hdr[k]) for k in og_keys]),
+                units=_str(path, "UNITS", hdr["UNITS"]))
+
+
+# -- NPZ ----------------------------------------------------------------------------------
+
+def _write_npz(tel: Telemetry, f) -> None:
+    np.savez(f, format=np.array(FORMAT_NAME), version=np.array(FORMAT_VERSION),
+             measurements=tel.measurements, commands=tel.commands, fs=np.array(tel.fs),
+             delay=np.array(tel.delay), og_est=tel.og_est, units=np.array(tel.units),
+             n_modes=np.array(tel.n_modes))
+
+
+def _read_npz(path: str) -> dict:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if not isinstance(z, np.lib.npyio.NpzFile):  # pragma: no cover - np.load contract
+                raise DataFileError(f"path {path!r} is not an .npz archive")
+            arrays = {k: z[k] for k in z.files}
+    except DataFileError:
+        raise
+    except AttributeError:
+        # A plain .npy file loads as an array, which has no context manager.
+        raise DataFileError(f"path {path!r} is not an .npz archive") from None
+    except Exception as exc:  # noqa: BLE001 - anything numpy cannot read is a bad file
+        raise DataFileError(f"path {path!r} is not a readable .npz archive: "
+                            f"{type(exc).__name__}: {exc}") from None
+    missing = [k for k in _NPZ_KEYS if k not in arrays]
+    if missing:
+        raise DataFileError(f"path {path!r}: archive lacks {', '.join(missing)}")
+
+    def scalar(key):
+        a = arrays[key]
+        if a.ndim != 0:
+            raise DataFileError(f"path {path!r}: {key} must be a scalar, got shape {a.shape}")
+        return a.item()
+
+    _check_format(path, scalar("format"), scalar("version"), "format", "version")
+    data = {}
+    for key in ("measurements", "commands"):
+        if arrays[key].dtype.kind not in "biuf":
+            raise DataFileError(f"path {path!r}: {key} must be a real array, "
+                                f"got dtype {arrays[key].dtype}")
+        data[key] = np.array(arrays[key], dtype=np.float64)
+    og = arrays["og_est"]
+    if og.dtype.kind not in "biuf" or og.ndim != 1:
+        raise DataFileError(f"path {path!r}: og_est must be a real 1-D array (one per mode), "
+                            f"got dtype {og.dtype}, shape {og.shape}")
+    n_modes = _int(path, "n_modes", scalar("n_modes"), 1)
+    if og.size != n_modes:
+        raise DataFileError(f"path {path!r}: og_est has {og.size} value(s), n_modes={n_modes}")
+    return dict(data, fs=_real(path, "fs", scalar("fs")),
+                delay=_int(path, "delay", scalar("delay"), 1), n_modes=n_modes,
+                og_est=np.array(og, dtype=np.float64), units=_str(path, "units", scalar("units")))
+
+
+# -- metadata checks ----------------------------------------------------------------------
+
+def _check_format(path, name, version, name_key, version_key) -> None:
+    if name != FORMAT_NAME:
+        raise DataFileError(f"path {path!r}: {name_key} must be {FORMAT_NAME!r}, got {name!r}")
+    if isinstance(version, bool) or not isinstance(version, int) or version != FORMAT_VERSION:
+        raise DataFileError(f"path {path!r}: {version_key} {version!r} is not supported "
+                            f"(this lqgdesign reads version {FORMAT_VERSION})")
+
+
+def _real(path, key, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) \
+            or not np.isfinite(value) or value <= 0:
+        raise DataFileError(f"path {path!r}: {key} must be a finite number > 0, got {value!r}")
+    return float(value)
+
+
+def _int(path, key, value, minimum) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise DataFileError(f"path {path!r}: {key} must be an integer >= {minimum}, "
+                            f"got {value!r}")
+    return value
+
+
+def _str(path, key, value) -> str:
+    if not isinstance(value, str):
+        raise DataFileError(f"path {path!r}: {key} must be a string, got {value!r}")
+    return value
