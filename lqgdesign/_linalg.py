@@ -5,37 +5,41 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as sla
 
-#: eigenvector condition number below which frequency responses use the modal route
-_MODAL_COND = 1e6
+#: eigenvector condition number below which the modal route is accurate to ~1e-14
+_MODAL_COND = 1e2
 
 
 def freqresp(A, B, C, D, z) -> np.ndarray:
     """Frequency response ``C (z I - A)^{-1} B + D`` at the points ``z``, shape (nz, p, m).
 
-    Evaluated from the state space, never from polynomials: through the
-    eigendecomposition of ``A`` when its eigenvectors are well conditioned,
-    otherwise by a batched linear solve on the Hessenberg form.
+    Evaluated from the state space, never from polynomials: on the complex
+    Schur form ``A = Q T Q^*`` (unitary ``Q``, so backward stable even for
+    defective or nearly defective ``A``), by back substitution vectorised over
+    the frequencies, ``O(n^2)`` per point. When the eigenvectors of ``A`` are
+    very well conditioned the cheaper modal form is used instead.
     """
     A, B, C, D = (np.asarray(m, dtype=float) for m in (A, B, C, D))
     z = np.atleast_1d(np.asarray(z, dtype=complex))
     n = A.shape[0]
     if n == 0:
         return np.broadcast_to(D.astype(complex), (z.size,) + D.shape).copy()
+    # diagonal balancing (exact: powers of 2) shrinks the error of both routes
+    A, (scale, _) = sla.matrix_balance(A, permute=False, separate=True)
+    B, C = B / scale[:, None], C * scale[None, :]
     lam, V = np.linalg.eig(A)
     if np.linalg.cond(V) < _MODAL_COND:
         Bm = np.linalg.solve(V, B)
-        Cm = C @ V
         inv = 1.0 / (z[:, None] - lam[None, :])
-        return np.einsum("pi,fi,im->fpm", Cm, inv, Bm) + D
-    H, Qh = sla.hessenberg(A, calc_q=True)
-    Bh, Ch = Qh.T @ B, C @ Qh
-    out = np.empty((z.size,) + D.shape, dtype=complex)
-    eye = np.eye(n)
-    for start in range(0, z.size, 256):
-        zz = z[start:start + 256]
-        M = zz[:, None, None] * eye - H
-        out[start:start + 256] = Ch @ np.linalg.solve(M, Bh) + D
-    return out
+        return np.einsum("pi,fi,im->fpm", C @ V, inv, Bm) + D
+    T, Q = sla.schur(A, output="complex")
+    Bq = Q.conj().T @ B                      # (n, m)
+    X = np.empty((n, z.size, B.shape[1]), dtype=complex)
+    for i in range(n - 1, -1, -1):           # (z I - T) X = Bq, T upper triangular
+        acc = np.broadcast_to(Bq[i], (z.size, B.shape[1])).copy()
+        if i < n - 1:
+            acc += np.einsum("j,jfm->fm", T[i, i + 1:], X[i + 1:])
+        X[i] = acc / (z - T[i, i])[:, None]
+    return np.einsum("pi,ifm->fpm", C @ Q, X) + D
 
 
 def spectral_radius(A) -> float:

@@ -18,6 +18,7 @@ returned.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -97,7 +98,10 @@ def solve_filter_riccati(A, C, Q, R, S=None) -> RiccatiSolution:
 
     candidates = []
     try:
-        P = sla.solve_discrete_are(A.T, C.T, Q, R, s=S)
+        # scipy may warn on badly scaled data; its answer is checked below in any case
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore", RuntimeWarning)
+            P = sla.solve_discrete_are(A.T, C.T, Q, R, s=S)
         candidates.append(_finish(A, C, Q, R, S, P, "scipy"))
         if candidates[-1].residual <= GOOD_RESIDUAL and _stable(A, C, candidates[-1].K):
             return candidates[-1]
@@ -125,6 +129,8 @@ def solve_filter_riccati(A, C, Q, R, S=None) -> RiccatiSolution:
 
 
 def _finish(A, C, Q, R, S, P, method) -> RiccatiSolution:
+    if not np.all(np.isfinite(P)):
+        raise np.linalg.LinAlgError("non-finite Riccati candidate")
     P = (P + P.T) / 2
     cov = C @ P @ C.T + R
     K = np.linalg.solve(cov.T, (A @ P @ C.T + S).T).T
