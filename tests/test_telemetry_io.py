@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import os
 import stat
+import warnings
 import zipfile
 
 import numpy as np
 import pytest
 from astropy.io import fits
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from lqgdesign.errors import DataFileError, LqgDesignError
 from lqgdesign.telemetry import FORMAT_NAME, FORMAT_VERSION, Telemetry
@@ -29,6 +33,7 @@ def _assert_same(a: Telemetry, b: Telemetry):
         x, y = getattr(a, name), getattr(b, name)
         assert x.shape == y.shape and x.dtype == y.dtype == np.float64
         assert np.array_equal(x, y), name
+        assert x.tobytes() == y.tobytes(), name      # every bit, -0.0 included
     assert (a.fs, a.delay, a.units) == (b.fs, b.delay, b.units)
     assert type(b.fs) is float and type(b.delay) is int
 
@@ -46,6 +51,47 @@ def test_round_trip_is_bit_exact(tmp_path, suffix, shape, og_est):
     _assert_same(tel, back)
     assert np.array_equal(back.pol(), tel.pol())
     assert os.listdir(tmp_path) == [path.name]   # no temporary file left
+
+
+def test_many_modes_use_hierarch_keys(tmp_path):
+    rng = np.random.default_rng(3)
+    tel = Telemetry(rng.standard_normal((4, 1200)), rng.standard_normal((4, 1200)), fs=500.0,
+                    delay=1, og_est=rng.uniform(0.5, 1.5, 1200))
+    path = tmp_path / "many.fits"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")          # no truncated card, no implicit HIERARCH
+        tel.save(path)
+    _assert_same(tel, Telemetry.load(path))
+    assert fits.getheader(path)["OGEST1200"] == tel.og_est[-1]
+
+
+_finite = st.floats(allow_nan=False, allow_infinity=False, allow_subnormal=True)
+_any_positive = st.floats(min_value=5e-324, max_value=1e300, allow_nan=False,
+                          allow_subnormal=True)
+# Half the draws with at most 12 significant digits (what real rates and gains look like),
+# which FITS must store exactly; the others mostly need 17 digits and may be refused.
+_positive = st.one_of(_any_positive, _any_positive.map(lambda x: float(f"{x:.12g}")))
+
+
+@settings(max_examples=40, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(y=arrays(np.float64, st.tuples(st.integers(4, 30), st.integers(1, 3)), elements=_finite),
+       fs=_positive, og=_positive, delay=st.integers(1, 3),
+       suffix=st.sampled_from(SUFFIXES))
+def test_round_trip_property(tmp_path, y, fs, og, delay, suffix):
+    """Any finite samples and rates survive bit for bit, or FITS refuses a header value it
+    would round (and then leaves no file)."""
+    tel = Telemetry(y, y[::-1], fs=fs, delay=delay, og_est=og, units="mas")
+    path = tmp_path / f"prop{suffix}"
+    short = all(len(repr(x)) <= 18 for x in (fs, og))
+    try:
+        tel.save(path)
+    except LqgDesignError as exc:
+        assert suffix == ".fits" and not short and "exactly" in str(exc)
+        assert not path.exists()
+        return
+    _assert_same(tel, Telemetry.load(path))
+    path.unlink()
 
 
 @pytest.mark.parametrize("suffix", [".FITS", ".Npz"])
@@ -142,6 +188,17 @@ def test_truncated_file_refused(tmp_path, suffix, keep):
     cut.write_bytes(raw[:int(keep * len(raw))])
     with pytest.raises(DataFileError):
         Telemetry.load(cut)
+
+
+def test_fits_cut_at_any_block_boundary_refused(tmp_path):
+    """A FITS file cut at a 2880-byte block boundary (whole HDUs or data blocks missing)."""
+    raw = _good_file(tmp_path, ".fits").read_bytes()
+    assert len(raw) % 2880 == 0
+    cut = tmp_path / "cut.fits"
+    for n_blocks in range(len(raw) // 2880):
+        cut.write_bytes(raw[:n_blocks * 2880])
+        with pytest.raises(DataFileError):
+            Telemetry.load(cut)
 
 
 @pytest.mark.parametrize("suffix", SUFFIXES)

@@ -10,8 +10,11 @@ FITS layout (format ``lqgdesign-telemetry``, version 1), readable by any FITS to
   (n_steps, n_modes) (FITS axes NAXIS1 = n_modes, NAXIS2 = n_steps), ``BUNIT``;
 - image HDU ``COMMANDS``: ``u_k``, same shape.
 
-Every HDU carries ``CHECKSUM``/``DATASUM`` (FITS checksum convention), checked on
-reading, so a flipped byte or a cut file is refused rather than read as data.
+Every HDU carries ``CHECKSUM``/``DATASUM`` (the FITS checksum convention of
+R. Seaman, W. Pence and A. Rots, part of the FITS standard since version 4.0),
+checked on reading, so a flipped byte is refused rather than read as data; a cut
+file fails astropy's size checks (its warnings are turned into errors). Modes past
+999 use HIERARCH keys ``OGEST1000``, ... (a FITS keyword has at most 8 characters).
 
 NPZ layout: arrays ``measurements``, ``commands`` and 0-d metadata arrays
 ``format``, ``version``, ``fs``, ``delay``, ``units``, ``n_modes``, with
@@ -73,7 +76,7 @@ def load_telemetry(path) -> Telemetry:
     """
     path, kind = _path_kind(path)
     if not os.path.isfile(path):
-        raise DataFileError(f"path {path!r}: no such file")
+        raise DataFileError(f"path {path!r}: no such file (or not a regular file)")
     fields = _read_fits(path) if kind == ".fits" else _read_npz(path)
     y, u = fields.pop("measurements"), fields.pop("commands")
     n_modes = fields.pop("n_modes")
@@ -148,7 +151,7 @@ def _write_fits(tel: Telemetry, f) -> None:
     hdr["UNITS"] = (tel.units, "units of measurements and commands")
     for i, og in enumerate(tel.og_est, start=1):
         key = f"OGEST{i}" if i < 1000 else f"HIERARCH OGEST{i}"
-        hdr[key] = (float(og), f"estimated optical gain of mode {i} (POL)")
+        hdr[key] = (float(og), f"optical gain estimate, mode {i}")
     hdr.add_comment("y_k = og (d_{k-DELAY+1} - u_{k-DELAY}) + w_k; u_k from y_0..y_k.")
     hdr.add_comment("POL: p_k = y_k / OGEST + u_{k-DELAY} estimates d_{k-DELAY+1}.")
     _check_exact(hdr, tel)
