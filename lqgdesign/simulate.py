@@ -10,10 +10,13 @@ A linear loop (constant OG, no saturation) runs as one LTI system through a
 block (lifted) recursion, with no Python step per sample; a time-varying OG or a
 saturation runs the same equations frame by frame. With saturation the
 controller's internal state keeps its own, unclipped, command (no anti-windup).
+An unstable linear loop is simulated as it is (its signals diverge, to inf if
+long enough) with a RuntimeWarning.
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -68,6 +71,7 @@ def simulate(controller, disturbance, loop: Loop, noise_var=0.0, *, noise=None, 
     """
     if not isinstance(loop, Loop):
         raise LqgDesignError(f"loop must be a Loop, got {type(loop).__name__}")
+    gen = v.rng(seed)
     one_d = np.ndim(disturbance) == 1
     d = v.series("disturbance", disturbance)
     n_steps, m = d.shape
@@ -81,7 +85,7 @@ def simulate(controller, disturbance, loop: Loop, noise_var=0.0, *, noise=None, 
                                  f"got {w.shape[0]}")
     else:
         sd = np.sqrt(v.per_mode("noise_var", noise_var, m, allow_zero=True))
-        w = v.rng(seed).standard_normal((n_steps, m)) * sd if np.any(sd) else np.zeros_like(d)
+        w = gen.standard_normal((n_steps, m)) * sd if np.any(sd) else np.zeros_like(d)
     og_series = None
     if og is not None:
         og_series = v.series("og", og)
@@ -95,7 +99,12 @@ def simulate(controller, disturbance, loop: Loop, noise_var=0.0, *, noise=None, 
 
     if og_series is None and sat is None:
         cl = closed_loop_matrices(controller, loop)
-        out = lsim(cl.A, cl.B, cl.C, cl.D, np.hstack([d, w]))
+        if not cl.stable:
+            warnings.warn("the closed loop is unstable: the simulated signals diverge "
+                          "(check lqgdesign.analysis.is_stable first)", RuntimeWarning,
+                          stacklevel=2)
+        with np.errstate(over="ignore", invalid="ignore"):
+            out = lsim(cl.A, cl.B, cl.C, cl.D, np.hstack([d, w]))
         r, u, y = out[:, :m], out[:, m:2 * m], out[:, 2 * m:]
     else:
         og_t = og_series if og_series is not None else np.broadcast_to(loop.og_vector(m), d.shape)

@@ -47,16 +47,17 @@ def open_loop(controller, loop: Loop, freqs) -> np.ndarray:
 
 
 def rejection(controller, loop: Loop, freqs) -> np.ndarray:
-    """``E(f) = (I + z^{-delay} C(z) og)^{-1}``, from ``d`` to ``r``."""
-    Cz, zd, og = _pieces(controller, loop, freqs)
-    return _squeeze(_rejection(Cz, zd, og))
+    """``E(f) = (I + z^{-delay} C(z) og)^{-1}``, from ``d`` to ``r``.
+
+    Evaluated on the closed loop's state space, so it stays finite at the
+    controller's own poles (``E = 0`` at 0 Hz for an integrator).
+    """
+    return _squeeze(_closed_response(controller, loop, freqs, "d"))
 
 
 def noise_transfer(controller, loop: Loop, freqs) -> np.ndarray:
     """``N(f) = -z^{-1} E(z) C(z)``, from the measurement noise ``w`` to ``r``."""
-    Cz, zd, og = _pieces(controller, loop, freqs)
-    z1 = np.exp(-2j * np.pi * _freqs(freqs, loop.fs) / loop.fs)
-    return _squeeze(-z1[:, None, None] * (_rejection(Cz, zd, og) @ Cz))
+    return _squeeze(_closed_response(controller, loop, freqs, "w"))
 
 
 def rejection_system(controller, loop: Loop) -> control.StateSpace:
@@ -93,9 +94,12 @@ def _pieces(controller, loop, freqs):
     return Cz, zd, loop.og_vector(Cz.shape[1])
 
 
-def _rejection(Cz, zd, og):
-    m = Cz.shape[1]
-    return np.linalg.inv(np.eye(m) + zd[:, None, None] * Cz * og[None, None, :])
+def _closed_response(controller, loop, freqs, inputs):
+    if not isinstance(loop, Loop):
+        raise LqgDesignError(f"loop must be a Loop, got {type(loop).__name__}")
+    f = _freqs(freqs, loop.fs)
+    mats = closed_loop_matrices(controller, loop).block("r", inputs)
+    return freqresp(*mats, np.exp(2j * np.pi * f / loop.fs))
 
 
 def _squeeze(H):
@@ -120,15 +124,13 @@ def residual_psd(controller, disturbance, loop: Loop, noise_var, freqs) -> np.nd
     disturbance modes taken as independent and ``S_d`` the model's PSD.
     """
     f = _freqs(freqs, loop.fs)
-    Cz, zd, og = _pieces(controller, loop, f)
-    m = Cz.shape[1]
+    E = _closed_response(controller, loop, f, "d")
+    N = _closed_response(controller, loop, f, "w")
+    m = E.shape[1]
     nv = v.per_mode("noise_var", noise_var, m, allow_zero=True)
     if disturbance.n_modes != m:
         raise LqgDesignError(f"controller has {m} channel(s), the disturbance "
                              f"{disturbance.n_modes}")
-    E = _rejection(Cz, zd, og)
-    z1 = np.exp(-2j * np.pi * f / loop.fs)
-    N = -z1[:, None, None] * (E @ Cz)
     Sd = disturbance.psd(f)
     return (np.einsum("fij,fj->fi", np.abs(E) ** 2, Sd)
             + np.einsum("fij,j->fi", np.abs(N) ** 2, 2.0 * nv / loop.fs))
