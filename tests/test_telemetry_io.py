@@ -366,6 +366,20 @@ def test_save_into_missing_or_non_directory_fails_cleanly(tmp_path, suffix):
     assert sorted(os.listdir(tmp_path)) == ["afile"]
 
 
+@pytest.mark.skipif(os.name != "posix" or os.geteuid() == 0,
+                    reason="needs POSIX permissions that bind (root writes anywhere)")
+def test_save_into_read_only_directory_fails_cleanly(tmp_path):
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    folder.chmod(0o555)
+    try:
+        with pytest.raises(LqgDesignError, match="cannot write path"):
+            _telemetry().save(folder / "run.fits")
+        assert os.listdir(folder) == []
+    finally:
+        folder.chmod(0o755)
+
+
 class _Boom(RuntimeError):
     pass
 

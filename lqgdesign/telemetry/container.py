@@ -67,7 +67,11 @@ class Telemetry:
     def __post_init__(self):
         fs = v.positive("fs", self.fs)
         delay = v.integer("delay", self.delay, minimum=1)
-        y = v.series("measurements", self.measurements, min_length=delay + 1)
+        y = v.series("measurements", self.measurements)
+        if y.shape[0] <= delay:
+            raise LqgDesignError(
+                f"measurements must have more than delay = {delay} samples (the first POL "
+                f"sample is frame {delay}), got {y.shape[0]}")
         u = v.series("commands", self.commands)
         if np.shape(self.commands) != np.shape(self.measurements):
             raise LqgDesignError(
