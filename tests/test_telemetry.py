@@ -223,10 +223,11 @@ def test_white_noise_psd_is_flat_at_two_sigma2_over_fs():
     level = 2 * sigma**2 / FS
     assert psd.values.shape == (129, 2)
     vals = psd.values[1:] / level   # f = 0 is biased low by the segment-mean removal
-    # 511 segments: each bin scatters ~5 % rms (Nyquist bin, real-valued: 12 %); the mean
-    # of 128 bins 0.5 % rms over seeds; bounds 2.5 % (5 sigma) and 50 % (4 sigma of Nyquist).
+    # 511 segments: each bin scatters ~5 % rms (the Nyquist bin 6 %), the worst of 128 bins
+    # reached 23.5 % in 40 seeds; the mean of the 128 bins scatters 0.54 % rms (max 1.5 %).
+    # Bounds: 2.5 % on the mean (~5 sigma), 35 % on every bin (~7 sigma of one bin).
     np.testing.assert_allclose(vals.mean(axis=0), 1.0, atol=0.025)
-    assert np.all(np.abs(vals - 1) < 0.5)
+    assert np.all(np.abs(vals - 1) < 0.35)
     # No trend across the band: the fitted slope end to end is < 3 % of the level.
     slope = np.polyfit(psd.freqs[1:], vals, 1)[0] * (FS / 2)
     assert np.all(np.abs(slope) < 0.03)
@@ -261,10 +262,11 @@ def test_pol_psd_feeds_variance_analysis():
     ctrl = lq.integrator(0.4, fs=FS)
     res = lq.simulate(ctrl, model.simulate(2**16, seed=21), loop)
     psd = Telemetry.from_simulation(res, loop).psd()
-    # Over 10 seeds: residual variance 6.10 +- 0.14 (exact 6.147), bound 2.545 +- 0.02
-    # (exact 2.558); the tolerances are ~3.5 and ~5 sigma.
+    # Over 10 seeds: residual variance 6.10 +- 0.14 (exact 6.147), bound 2.545 +- 0.020
+    # (exact 2.558); the tolerances are 4 and 4.5 of those sigmas beyond the small bias
+    # (Welch smoothing and segment-mean removal).
     np.testing.assert_allclose(lq.residual_variance(ctrl, psd, loop),
-                               lq.residual_variance(ctrl, model, loop), rtol=0.08)
+                               lq.residual_variance(ctrl, model, loop), rtol=0.10)
     np.testing.assert_allclose(lq.minimum_variance(psd, loop, 0.05),
                                lq.minimum_variance(model, loop, 0.05), rtol=0.04)
 
