@@ -1,0 +1,122 @@
+"""From a continuous-time PSD to what the loop sees, and Gaussian series with a given PSD.
+
+Sampling
+    The loop sees ``d_k``, the disturbance averaged over frame ``k`` (length
+    ``T = 1 / fs``) and sampled once per frame. Averaging is a boxcar filter of
+    power response ``sinc^2(f T)`` (``sinc(x) = sin(pi x) / (pi x)``) and
+    sampling folds the spectrum onto ``[0, fs/2]``::
+
+        S_k(f) = sum_{n in Z} S(|f + n fs|) sinc^2((f + n fs) / fs),   0 <= f <= fs/2,
+
+    with ``S`` the one-sided continuous PSD and ``S_k`` the one-sided PSD of the
+    sequence (its integral over ``[0, fs/2]`` is the variance of ``d_k``).
+
+Synthesis
+    A stationary Gaussian sequence with a one-sided PSD ``S`` sampled at the
+    ``M / 2 + 1`` frequencies ``f_j = j fs / M`` is drawn in the frequency
+    domain: independent complex Gaussian bins of mean power
+    ``E|X_j|^2 = M fs S(f_j) / 2`` (real at ``j = 0`` and ``j = M/2``), then an
+    inverse real FFT (the spectral representation; e.g. Percival 1992,
+    "Simulating Gaussian random processes with specified spectra", Computing
+    Science and Statistics 24). The sequence is periodic of period ``M`` and
+    its variance is the trapezoid rule of ``S`` on that grid, which is exactly
+    ``Psd.variance()`` of the table on the same grid. A series of ``n_steps``
+    samples is the first ``n_steps`` of a period with ``M >= 2 n_steps``, so it
+    does not wrap around.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import _validate as v
+from ..errors import LqgDesignError
+from ..models import Psd
+
+#: Default synthesis grid: 2**16 points per period, the grid of the cepstral bound
+#: (:func:`lqgdesign.minimum_variance`), so a scenario's PSD tables need no interpolation.
+DEFAULT_GRID = 2**16
+
+
+def grid_size(n_steps: int, minimum: int = DEFAULT_GRID) -> int:
+    """Smallest power of two ``M >= max(2 n_steps, minimum)``: the synthesis period."""
+    n_steps = v.integer("n_steps", n_steps, minimum=1)
+    return int(2 ** np.ceil(np.log2(max(2 * n_steps, minimum))))
+
+
+def frequency_grid(fs, n_grid: int = DEFAULT_GRID) -> np.ndarray:
+    """The ``n_grid / 2 + 1`` frequencies ``j fs / n_grid`` from 0 to fs/2."""
+    fs = v.positive("fs", fs)
+    n_grid = v.integer("n_grid", n_grid, minimum=2)
+    if n_grid % 2:
+        raise LqgDesignError(f"n_grid must be even (>= 2), got {n_grid}")
+    return np.arange(n_grid // 2 + 1) * (fs / n_grid)
+
+
+def sampled_psd(psd, freqs, fs, n_alias: int = 8) -> np.ndarray:
+    """One-sided PSD of the frame-averaged, sampled disturbance (see module docstring).
+
+    Parameters
+    ----------
+    psd : callable
+        ``psd(f)`` -> one-sided continuous PSD at frequencies ``f >= 0`` (array
+        of shape ``f.shape`` or ``f.shape + (n_modes,)``).
+    freqs : array of frequencies in [0, fs/2].
+    fs : float, frame rate in Hz (> 0).
+    n_alias : int
+        Folded bands kept on each side (``|n| <= n_alias``). With ``sinc^2``
+        weights ``<= 1 / (pi n)^2`` and a PSD that falls at least as ``f^-2``,
+        the neglected bands carry less than ``1e-4`` of the aliased power
+        for the default 8.
+    """
+    fs = v.positive("fs", fs)
+    f = v.matrix("freqs", freqs, ndim=1)
+    if np.any(f < 0) or np.any(f > fs / 2 * (1 + 1e-12)):
+        raise LqgDesignError(f"freqs must lie in [0, fs/2] = [0, {fs / 2:g}] Hz")
+    n_alias = v.integer("n_alias", n_alias, minimum=0)
+    total = 0.0
+    for n in range(-n_alias, n_alias + 1):
+        fn = f + n * fs
+        w = np.sinc(fn / fs) ** 2
+        vals = np.asarray(psd(np.abs(fn)), dtype=float)
+        total = total + (w if vals.ndim == 1 else w[:, None]) * vals
+    return total
+
+
+def synthesize(psd: Psd, n_steps, seed=None) -> np.ndarray:
+    """A Gaussian series of ``n_steps`` samples whose one-sided PSD is ``psd``.
+
+    Parameters
+    ----------
+    psd : Psd
+        One-sided PSD of the sequence (``psd.fs`` is the sampling rate). If its
+        grid is ``j fs / M`` with ``M`` a power of two and ``M >= 2 n_steps``,
+        it is used as it is and the series' variance is exactly
+        ``psd.variance()`` in expectation; otherwise it is linearly
+        interpolated onto the grid of :func:`grid_size`.
+    n_steps : int (>= 1).
+    seed : None, int or numpy.random.Generator.
+
+    Returns
+    -------
+    (n_steps, n_modes) array, modes independent.
+    """
+    if not isinstance(psd, Psd):
+        raise LqgDesignError(f"psd must be a lqgdesign.Psd, got {type(psd).__name__}")
+    n_steps = v.integer("n_steps", n_steps, minimum=1)
+    gen = v.rng(seed)
+    m_table = 2 * (psd.freqs.size - 1)
+    if m_table >= 2 * n_steps and m_table & (m_table - 1) == 0 and np.allclose(
+            psd.freqs, frequency_grid(psd.fs, m_table), rtol=0, atol=1e-9 * psd.fs):
+        M, S = m_table, psd.values
+    else:
+        M = grid_size(n_steps)
+        f = frequency_grid(psd.fs, M)
+        S = np.column_stack([np.interp(f, psd.freqs, psd.values[:, i])
+                             for i in range(psd.n_modes)])
+    amp = np.sqrt(M * psd.fs * S / 2.0)                       # (M/2+1, n_modes)
+    z = (gen.standard_normal(amp.shape) + 1j * gen.standard_normal(amp.shape)) / np.sqrt(2)
+    z[0] = gen.standard_normal(psd.n_modes)                   # DC and Nyquist bins are real
+    z[-1] = gen.standard_normal(psd.n_modes)
+    x = np.fft.irfft(amp * z, n=M, axis=0)                    # irfft carries the 1/M
+    return np.ascontiguousarray(x[:n_steps])

@@ -1,0 +1,79 @@
+"""Mechanical vibrations of tip and tilt: a set of damped resonances.
+
+Each resonance is the discrete AR(2) block of
+:meth:`lqgdesign.DisturbanceModel.vibration` (poles of the continuous
+oscillator ``s^2 + 2 zeta w0 s + w0^2`` mapped by ``z = exp(s / fs)``, noise
+set for the requested rms), one independent block per axis and per peak,
+summed with ``+``. The vibration is defined directly as the sequence seen by
+the loop (no separate frame averaging: a narrow peak at ``f0`` would only be
+scaled by ``sinc^2(f0 / fs)``, which the requested rms already fixes).
+
+MICADO default (the design note: peaks at 20, 60 and 200 Hz, about 42 mas rms in
+total): each axis carries 42 mas rms in total, split in equal variances,
+``42 / sqrt(3) = 24.2`` mas rms per peak and per axis, with damping 0.01
+(quality factor 50; half-power full width ``2 zeta f0`` = 0.4, 1.2 and 4 Hz).
+These are this toolbox's assumptions, not measured ELT values.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import _validate as v
+from ..errors import LqgDesignError
+from ..models import DisturbanceModel
+
+#: MICADO defaults (see module docstring).
+MICADO_FREQS = (20.0, 60.0, 200.0)
+MICADO_TOTAL_RMS = 42.0
+MICADO_DAMPING = 0.01
+
+
+@dataclass(frozen=True)
+class Vibration:
+    """One resonance: frequency (Hz, > 0), damping ratio (> 0) and rms per axis (mas, > 0)."""
+
+    freq: float
+    damping: float
+    rms_tip: float
+    rms_tilt: float
+
+    def __post_init__(self):
+        for name in ("freq", "damping", "rms_tip", "rms_tilt"):
+            object.__setattr__(self, name, v.positive(name, getattr(self, name)))
+
+
+def vibration_model(vibrations, fs) -> DisturbanceModel:
+    """Tip and tilt vibrations as one two-mode :class:`~lqgdesign.DisturbanceModel`.
+
+    ``sum_p stack([vibration(f_p, zeta_p, rms_tip_p), vibration(f_p, zeta_p, rms_tilt_p)])``;
+    every peak must lie in (0, fs/2).
+    """
+    vibs = list(vibrations) if not isinstance(vibrations, Vibration) else [vibrations]
+    if not vibs or not all(isinstance(p, Vibration) for p in vibs):
+        raise LqgDesignError("vibrations must be a non-empty sequence of Vibration")
+    fs = v.positive("fs", fs)
+    model = None
+    for p in vibs:
+        block = DisturbanceModel.stack([DisturbanceModel.vibration(p.freq, p.damping, r, fs)
+                                        for r in (p.rms_tip, p.rms_tilt)])
+        model = block if model is None else model + block
+    return model
+
+
+def micado_vibrations(total_rms=MICADO_TOTAL_RMS, freqs=MICADO_FREQS,
+                      damping=MICADO_DAMPING) -> tuple[Vibration, ...]:
+    """Peaks at ``freqs`` with equal variances adding to ``total_rms`` per axis (mas)."""
+    total_rms = v.positive("total_rms", total_rms)
+    f = v.matrix("freqs", freqs, ndim=1)
+    if f.size < 1:
+        raise LqgDesignError("freqs must hold at least one frequency")
+    each = total_rms / np.sqrt(f.size)
+    return tuple(Vibration(fp, damping, each, each) for fp in f)
+
+
+def vibration_series(vibrations, n_steps, fs, seed=None) -> np.ndarray:
+    """A stationary realisation, shape (n_steps, 2) (tip, tilt), mas."""
+    return vibration_model(vibrations, fs).simulate(n_steps, seed)

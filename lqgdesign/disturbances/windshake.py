@@ -1,0 +1,147 @@
+"""Telescope windshake on tip and tilt, from a PSD table.
+
+The default table is the ESO model of ELT windshake for a wind of 8 m/s on M2,
+as shipped by the public TIPTOP repository (file
+``tiptop/data/morfeo_windshake8ms_psd_2022_1k.fits``, MIT license, copied to
+``lqgdesign/data/elt_windshake_psd_8ms.fits`` with ``LICENSE-TIPTOP.txt``):
+primary HDU of shape (3, n) holding frequency (Hz), tip and tilt one-sided PSD
+of the Noll Zernike coefficient in nm^2/Hz. A Noll tilt coefficient ``a``
+(length) is the angle ``alpha = 4 a / D`` (Noll 1976, JOSA 66, 207), so the
+table converts to mas^2/Hz with the factor ``(4e-9 / D * MAS_PER_RAD)^2``.
+
+Continuous PSD assumed between and outside the table (stated, since the first
+point, 0.25 Hz, carries most of the power):
+
+- linear interpolation between table points;
+- flat continuation ``S(f) = S(f_0)`` on ``[0, f_0]`` (a stationary process
+  with finite variance has a finite PSD at 0; the table gives no hint of the
+  shape below ``f_0``);
+- zero above the last table frequency.
+
+Its integral is ``f_0 S(f_0) + trapezoid(table)``: for the default table 434 nm
+rms tip and 12.3 um rms tilt (8.3 and 263 mas). (The README's 390 nm and
+10.4 um are the rectangle sum ``df * sum(S)``, which omits ``[0, f_0 / 2]``.)
+
+"rms" of a tip-tilt pair below is the per-axis rms ``sqrt((var_tip + var_tilt) / 2)``;
+scaling multiplies both axes by one factor, keeping the table's shape and
+tip/tilt ratio.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from importlib import resources
+
+import numpy as np
+
+from .. import _validate as v
+from ..errors import DataFileError, LqgDesignError
+from ..models import Psd
+from .atmosphere import MAS_PER_RAD
+from .psd_series import DEFAULT_GRID, frequency_grid, grid_size, sampled_psd, synthesize
+
+
+@dataclass(frozen=True, eq=False)
+class Windshake:
+    """A tip-tilt windshake PSD table, mas^2/Hz on sky.
+
+    Parameters
+    ----------
+    freqs : (n,) Hz, strictly increasing, > 0, at least 2 points.
+    values : (n, 2) one-sided PSD of tip and tilt, mas^2/Hz, finite and >= 0.
+    """
+
+    freqs: np.ndarray
+    values: np.ndarray
+
+    def __post_init__(self):
+        f = v.matrix("freqs", self.freqs, ndim=1)
+        vals = v.series("values", self.values, n_modes=2, min_length=2)
+        if f.size != vals.shape[0]:
+            raise LqgDesignError(
+                f"values must have one row per frequency ({f.size}), got shape {vals.shape}")
+        if f[0] <= 0 or np.any(np.diff(f) <= 0):
+            raise LqgDesignError("freqs must be > 0 Hz and strictly increasing")
+        if np.any(vals < 0):
+            raise LqgDesignError("values must be >= 0 (a PSD)")
+        for name, a in (("freqs", f), ("values", vals)):
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+
+    # ------------------------------------------------------------------ builders
+    @classmethod
+    def from_fits(cls, path, diameter=38.5) -> Windshake:
+        """Read a table laid out as the TIPTOP windshake file (see module docstring).
+
+        ``diameter`` (m, > 0) converts the Noll coefficients to angle (``4 a / D``).
+        """
+        from astropy.io import fits
+
+        D = v.positive("diameter", diameter)
+        try:
+            with fits.open(path, memmap=False) as hdul:
+                data = np.array(hdul[0].data, dtype=float)
+        except Exception as exc:  # noqa: BLE001 - any failure to read is a file error
+            raise DataFileError(f"path {str(path)!r} is not a readable FITS file: {exc}") \
+                from None
+        if data.ndim != 2 or data.shape[0] != 3 or data.shape[1] < 2:
+            raise DataFileError(
+                f"path {str(path)!r}: primary HDU must have shape (3, n >= 2) (frequency, tip, "
+                f"tilt), got {data.shape}")
+        if not np.all(np.isfinite(data)):
+            raise DataFileError(f"path {str(path)!r}: the table contains NaN or infinite values")
+        scale = (4e-9 / D * MAS_PER_RAD) ** 2
+        try:
+            return cls(data[0], data[1:].T * scale)
+        except LqgDesignError as exc:
+            raise DataFileError(f"path {str(path)!r}: {exc}") from None
+
+    @classmethod
+    def elt(cls, diameter=38.5) -> Windshake:
+        """The ELT windshake PSD, 8 m/s on M2 (ESO, via TIPTOP; MIT)."""
+        return cls.from_fits(resources.files("lqgdesign") / "data" / "elt_windshake_psd_8ms.fits",
+                             diameter)
+
+    # ------------------------------------------------------------------ scaling
+    def rms(self) -> float:
+        """Per-axis rms ``sqrt((var_tip + var_tilt) / 2)``, mas."""
+        return float(np.sqrt(np.mean(self.variance())))
+
+    def scaled(self, factor) -> Windshake:
+        """The same table with the amplitude multiplied by ``factor`` (> 0)."""
+        factor = v.positive("factor", factor)
+        return Windshake(self.freqs, self.values * factor**2)
+
+    def scaled_to(self, rms) -> Windshake:
+        """The table scaled (one factor for both axes) to a per-axis rms ``rms`` (> 0, mas).
+
+        For the MICADO study's "10 times the atmospheric tilt", pass
+        ``10 * sqrt(mean(AtmosphericTilt.variance()))``.
+        """
+        return self.scaled(v.positive("rms", rms) / self.rms())
+
+    # ------------------------------------------------------------------ results
+    def psd(self, freqs) -> np.ndarray:
+        """Continuous one-sided PSD at ``freqs`` (Hz, >= 0), shape (n_freqs, 2), mas^2/Hz."""
+        f = v.matrix("freqs", freqs, ndim=1)
+        if np.any(f < 0):
+            raise LqgDesignError("freqs must be >= 0 Hz")
+        out = np.column_stack([np.interp(f, self.freqs, self.values[:, i], right=0.0)
+                               for i in range(2)])
+        return out
+
+    def variance(self) -> np.ndarray:
+        """Exact integral of :meth:`psd` over [0, inf), per axis, mas^2."""
+        return self.freqs[0] * self.values[0] + np.trapezoid(self.values, self.freqs, axis=0)
+
+    def sampled_psd(self, fs, n_grid: int = DEFAULT_GRID, n_alias: int = 4) -> Psd:
+        """PSD of the frame-averaged windshake sampled at ``fs`` (see ``psd_series``)."""
+        fs = v.positive("fs", fs)
+        f = frequency_grid(fs, n_grid)
+        return Psd(f, sampled_psd(self.psd, f, fs, n_alias=n_alias), fs)
+
+    def series(self, n_steps, fs, seed=None) -> np.ndarray:
+        """Frame-averaged windshake at ``fs``, shape (n_steps, 2), mas; PSD ``sampled_psd``."""
+        fs = v.positive("fs", fs)
+        n_steps = v.integer("n_steps", n_steps, minimum=1)
+        return synthesize(self.sampled_psd(fs, grid_size(n_steps)), n_steps, seed)

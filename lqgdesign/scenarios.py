@@ -1,0 +1,153 @@
+"""Ready-made disturbance scenarios with their exact PSDs (MICADO SCAO tip-tilt).
+
+:func:`micado` builds the conditions of the MICADO study (design note): ELT
+(D = 38.5 m), 500 Hz loop with a 2-frame delay, pyramid WFS at 700 nm, PSF at
+2200 nm, ESO 35-layer median profile (or one equivalent layer at 9.79 m/s),
+r0 = 0.157 m at 500 nm at zenith seen at 30 deg zenith angle (0.144 m), L0 = 25 m,
+plus, by case, the ELT windshake scaled to 10 times the atmospheric tilt rms and
+vibrations at 20, 60 and 200 Hz totalling 42 mas rms per axis. The tilt filter
+is the unobstructed Noll one (``alpha = 4 a / D``), the convention of the
+windshake table and of the design note's figures (about 9.6 mas rms per axis);
+the WFS photon budget uses the 0.28 obstruction.
+
+Each component is drawn with exactly the PSD stored in ``Scenario.psds`` (FFT
+synthesis for the atmosphere and windshake, the AR(2) state-space model for the
+vibrations), so ``minimum_variance(scenario.total_psd(), scenario.loop,
+scenario.noise_var)`` is the bound of the very disturbance in ``.disturbance``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from types import MappingProxyType
+
+import numpy as np
+
+from . import _validate as v
+from .disturbances.atmosphere import Atmosphere, AtmosphericTilt, Profile
+from .disturbances.psd_series import frequency_grid, grid_size, synthesize
+from .disturbances.vibrations import micado_vibrations, vibration_model
+from .disturbances.wfs_noise import PyramidNoise, _magnitude
+from .disturbances.windshake import Windshake
+from .errors import LqgDesignError
+from .loop import Loop
+from .models import DisturbanceModel, Psd
+
+#: The cases of :func:`micado`, each adding one component to the previous.
+MICADO_CASES = ("atm", "atm+windshake", "atm+windshake+vibrations")
+
+MICADO_FS = 500.0
+MICADO_DELAY = 2
+MICADO_DIAMETER = 38.5
+MICADO_ZENITH = 30.0
+MICADO_WFS_WAVELENGTH = 700e-9
+MICADO_PSF_WAVELENGTH = 2200e-9
+MICADO_EQUIVALENT_WIND = 9.79
+MICADO_WINDSHAKE_FACTOR = 10.0
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A noise-free tip-tilt disturbance, its loop, noise level and exact PSDs.
+
+    Attributes
+    ----------
+    case : str
+    disturbance : (n_steps, 2) array, tip and tilt in mas (noise free, frame averaged).
+    components : mapping name -> (n_steps, 2) array, the parts summed in ``disturbance``.
+    psds : mapping name -> Psd on [0, fs/2], the exact PSD of each component's series.
+    loop : Loop.
+    noise_var : (2,) array, WFS noise variance per axis per frame at ``magnitude``, mas^2.
+    magnitude : float, guide-star magnitude.
+    fs : float, frame rate (Hz).
+    models : mapping name -> DisturbanceModel for the components that have one.
+    wfs_wavelength, psf_wavelength : float, m.
+    diameter : float, m.
+    """
+
+    case: str
+    disturbance: np.ndarray
+    components: MappingProxyType
+    psds: MappingProxyType
+    loop: Loop
+    noise_var: np.ndarray
+    magnitude: float
+    fs: float
+    models: MappingProxyType
+    wfs_wavelength: float
+    psf_wavelength: float
+    diameter: float
+
+    def total_psd(self) -> Psd:
+        """PSD of ``disturbance``: the sum of the (independent) components' PSDs."""
+        parts = list(self.psds.values())
+        return Psd(parts[0].freqs, sum(p.values for p in parts), self.fs)
+
+    def tip_tilt_strehl(self, variance) -> np.ndarray:
+        """Strehl ratio at ``psf_wavelength`` for a tip-tilt jitter of ``variance`` mas^2 per
+        axis: ``1 / (1 + (pi^2 / 2) sigma^2 / (lambda / D)^2)`` (design note)."""
+        var = np.asarray(variance, dtype=float)
+        if not np.all(np.isfinite(var)) or np.any(var < 0):
+            raise LqgDesignError(f"variance must be finite and >= 0, got {variance!r}")
+        lod = self.psf_wavelength / self.diameter * 180 / np.pi * 3600e3
+        return 1.0 / (1.0 + np.pi**2 / 2 * var / lod**2)
+
+
+def micado(case: str = "atm+windshake+vibrations", magnitude=13.25, duration=10.0,
+           seed=None, *, equivalent_layer: bool = False,
+           noise: PyramidNoise | None = None) -> Scenario:
+    """The MICADO SCAO tip-tilt scenario of one case at one guide-star magnitude.
+
+    Parameters
+    ----------
+    case : one of ``"atm"``, ``"atm+windshake"``, ``"atm+windshake+vibrations"``.
+    magnitude : float, guide-star magnitude in the sensing band (see ``PyramidNoise``).
+    duration : float, seconds (> 0); ``n_steps = round(duration * 500)`` (>= 2).
+    seed : None, int or numpy.random.Generator. The components are drawn in the
+        order atmosphere, windshake, vibrations from one generator, so the same
+        seed gives the same atmosphere in every case.
+    equivalent_layer : use one layer at 9.79 m/s instead of the 35-layer profile.
+    noise : PyramidNoise at 500 Hz (default: ``PyramidNoise()``).
+    """
+    if case not in MICADO_CASES:
+        raise LqgDesignError(f"case must be one of {MICADO_CASES}, got {case!r}")
+    mag = float(_magnitude(magnitude))
+    duration = v.positive("duration", duration)
+    n_steps = int(round(duration * MICADO_FS))
+    if n_steps < 2:
+        raise LqgDesignError(
+            f"duration must give at least 2 frames at {MICADO_FS:g} Hz, got {duration:g} s")
+    noise = PyramidNoise() if noise is None else noise
+    if not isinstance(noise, PyramidNoise) or noise.fs != MICADO_FS:
+        raise LqgDesignError(f"noise must be a PyramidNoise at fs = {MICADO_FS:g} Hz")
+    gen = v.rng(seed)
+    n_grid = grid_size(n_steps)
+    fs = MICADO_FS
+
+    profile = (Profile.single_layer(MICADO_EQUIVALENT_WIND) if equivalent_layer
+               else Profile.eso35_median())
+    tilt = AtmosphericTilt(Atmosphere(zenith_angle=MICADO_ZENITH, profile=profile),
+                           diameter=MICADO_DIAMETER)
+    psds, series, models = {}, {}, {}
+    psds["atm"] = tilt.sampled_psd(fs, n_grid)
+    series["atm"] = synthesize(psds["atm"], n_steps, gen)
+    if "windshake" in case:
+        atm_rms = float(np.sqrt(np.mean(tilt.variance())))
+        ws = Windshake.elt(MICADO_DIAMETER).scaled_to(MICADO_WINDSHAKE_FACTOR * atm_rms)
+        psds["windshake"] = ws.sampled_psd(fs, n_grid)
+        series["windshake"] = synthesize(psds["windshake"], n_steps, gen)
+    if "vibrations" in case:
+        model: DisturbanceModel = vibration_model(micado_vibrations(), fs)
+        f = frequency_grid(fs, n_grid)
+        psds["vibrations"] = Psd(f, model.psd(f), fs)
+        series["vibrations"] = model.simulate(n_steps, gen)
+        models["vibrations"] = model
+    for arr in series.values():
+        arr.setflags(write=False)
+    total = sum(series.values())
+    total.setflags(write=False)
+    nv = np.full(2, float(noise.variance(mag)))
+    nv.setflags(write=False)
+    return Scenario(case, total, MappingProxyType(series), MappingProxyType(psds),
+                    Loop(fs, MICADO_DELAY), nv, mag, fs, MappingProxyType(models),
+                    MICADO_WFS_WAVELENGTH, MICADO_PSF_WAVELENGTH, MICADO_DIAMETER)
