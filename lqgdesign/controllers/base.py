@@ -61,15 +61,22 @@ def controller_matrices(controller, fs: float | None = None, n_modes: int | None
 
 
 def is_decoupled(controller) -> bool:
-    """True when every command depends on its own mode's measurement only."""
+    """True when every command depends on its own mode's measurement only.
+
+    The transfer matrix is diagonal exactly when every off-diagonal Markov
+    parameter (``D_ij`` and ``C_i A^k B_j``, k < n) vanishes; they are compared
+    with the largest one, to rounding.
+    """
     A, B, C, D = controller_matrices(controller)
     m = D.shape[0]
     if m == 1:
         return True
-    from .._linalg import freqresp
-
-    z = np.exp(2j * np.pi * np.array([0.0137, 0.1, 0.231, 0.377, 0.5]))
-    H = freqresp(A, B, C, D, z)
-    off = H.copy()
-    off[:, np.arange(m), np.arange(m)] = 0
-    return bool(np.max(np.abs(off)) <= 1e-12 * max(np.max(np.abs(H)), 1e-300))
+    markov = [D]
+    AkB = B
+    for _ in range(A.shape[0]):
+        markov.append(C @ AkB)
+        AkB = A @ AkB
+    h = np.abs(np.stack(markov))
+    off = h.copy()
+    off[:, np.arange(m), np.arange(m)] = 0.0
+    return bool(np.max(off) <= 1e-10 * max(np.max(h), 1e-300))
