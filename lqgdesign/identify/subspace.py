@@ -1,0 +1,238 @@
+"""Output-only stochastic subspace identification of the POL measurement sequence.
+
+Data ``p_k`` (n_modes = m outputs, mean removed) are arranged in a block Hankel
+matrix of ``2 i`` block rows (``i`` = ``horizon``) and ``j = n_steps - 2 i + 1``
+columns, split into the past ``Y_p`` (block rows ``0 .. i-1``) and the future
+``Y_f`` (block rows ``i .. 2i-1``). Following P. Van Overschee and B. De Moor,
+*Subspace Identification for Linear Systems*, Kluwer 1996 (VODM), ch. 3:
+
+1. LQ factorisation ``[Y_p; Y_f] / sqrt(j) = L Q^T`` (a QR of the transposed
+   Hankel matrix, ``2 i m`` columns: no ``j x j`` matrix is ever formed). The
+   orthogonal projection of the future on the past is ``O_i = Y_f / Y_p = L_21 Q_1^T``.
+2. Weighted SVD ``W_1 L_21 = U S V^T``. ``weighting="cva"`` (canonical variate
+   analysis, W. E. Larimore, Proc. 29th IEEE CDC 1990, 596): ``W_1 = L_f^{-1}`` with
+   ``L_f L_f^T = Y_f Y_f^T / j``, and the singular values are the canonical
+   correlations between past and future (in [0, 1]). ``weighting="n4sid"``
+   (unweighted principal components, VODM sec. 3.3.2): ``W_1 = I``.
+   All ``i m`` singular values are returned for order selection.
+3. Extended observability matrix ``Gamma_i = W_1^{-1} U_n S_n^{1/2}``; ``C`` is its
+   first block row and ``A`` the least-squares solution of the shift invariance
+   ``Gamma_up A = Gamma_down`` (``Gamma_i`` without its last / first block row).
+   If ``A`` has spectral radius ``>= max_radius``, it is replaced by the convex
+   stable least-squares refit of :mod:`lqgdesign.identify.stabilize`, and the
+   correction is reported.
+4. Kalman gain by regression on the estimated state sequence (VODM sec. 3.3,
+   "Algorithm 2"): ``X_i = Gamma_i^+ O_i`` and ``X_{i+1} = Gamma_{i-1}^+ O_{i-1}``
+   (``O_{i-1}`` projects block rows ``i+1 .. 2i-1`` on block rows ``0 .. i``);
+   the residuals of ``X_{i+1} = A X_i + rho_w`` and ``Y_{i|i} = C X_i + rho_v`` give
+   ``Q, S, R`` (a sample covariance, so positive semi-definite: the estimated
+   model is positive real by construction), and the filtering Riccati equation
+   (:func:`lqgdesign.riccati.solve_filter_riccati`) gives the steady-state
+   predictor gain ``K``, with ``A - K C`` stable.
+5. Innovation covariance: the sample covariance of the innovations of the
+   predictor ``(A, C, K)`` run on the data (after its burn-in). The Riccati
+   value ``C P C^T + R`` is that of the finite-memory state estimate ``X_i`` and
+   overestimates it for lightly damped modes; the covariance route
+   ``Lambda_0 - C P C^T`` is a difference of two large numbers when the
+   disturbance dominates the noise.
+
+The default horizon is ``i = max(2 ceil(order / m), 30)``: at least twice the
+minimum ``floor(order / m) + 1`` so that the shift invariance is overdetermined,
+and never below 30 samples so that the past holds a few periods of vibrations
+down to ~20 Hz at 500 Hz; it is reduced, not below the minimum, when the record
+is short. The record must give at least ``10`` Hankel columns per Hankel row:
+``n_steps >= 20 i m + 2 i - 1``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.lib.stride_tricks import sliding_window_view
+
+from .. import _validate as v
+from ..errors import LqgDesignError, RiccatiError
+from ..models import DisturbanceModel, InnovationForm
+from ..riccati import solve_filter_riccati
+from .diagnostics import _centred, _innovations, burn_in
+from .stabilize import MAX_RADIUS, StabilityCorrection, stable_least_squares
+
+WEIGHTINGS = ("cva", "n4sid")
+#: Hankel columns required per Hankel row
+COLUMNS_PER_ROW = 10
+#: smallest default horizon (samples)
+MIN_DEFAULT_HORIZON = 30
+
+
+@dataclass(frozen=True, eq=False)
+class SubspaceInfo:
+    """Details of a subspace identification.
+
+    Attributes
+    ----------
+    singular_values : (horizon * n_modes,) all singular values of the weighted
+        projection (canonical correlations for CVA), for order selection.
+    horizon : number of block rows ``i`` of the past and of the future.
+    weighting : ``"cva"`` or ``"n4sid"``.
+    A_raw : the unconstrained least-squares ``A`` before any correction.
+    correction : :class:`~lqgdesign.identify.stabilize.StabilityCorrection`.
+    """
+
+    singular_values: np.ndarray
+    horizon: int
+    weighting: str
+    A_raw: np.ndarray
+    correction: StabilityCorrection
+
+
+def default_horizon(order: int, n_modes: int, n_steps: int) -> int:
+    """The default horizon of the module docstring, limited by the record length."""
+    i_min = order // n_modes + 1
+    i_max = _max_horizon(n_modes, n_steps)
+    return max(i_min, min(max(2 * math.ceil(order / n_modes), MIN_DEFAULT_HORIZON), i_max))
+
+
+def _max_horizon(m: int, n_steps: int) -> int:
+    # n_steps >= 20 i m + 2 i - 1  <=>  i <= (n_steps + 1) / (2 (10 m + 1))
+    return (n_steps + 1) // (2 * (COLUMNS_PER_ROW * m + 1))
+
+
+def _required(i: int, m: int) -> int:
+    return 2 * COLUMNS_PER_ROW * i * m + 2 * i - 1
+
+
+def _check(pol, fs, horizon, order=None, weighting="cva"):
+    if weighting not in WEIGHTINGS:
+        raise LqgDesignError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
+    raw = v.series("pol", pol)
+    n_steps, m = raw.shape
+    if order is not None:
+        i_min = order // m + 1
+        if horizon is None:
+            horizon = default_horizon(order, m, n_steps)
+        else:
+            horizon = v.integer("horizon", horizon, minimum=1)
+            if horizon < i_min:
+                raise LqgDesignError(
+                    f"horizon must be >= order // n_modes + 1 = {i_min} for order {order}, "
+                    f"got {horizon}")
+    else:
+        horizon = v.integer("horizon", horizon, minimum=1)
+    need = _required(horizon, m)
+    y, fs = _centred(raw, fs, min_steps=need,
+                     why=f"20 x horizon x n_modes + 2 x horizon - 1 for horizon {horizon}")
+    return y, fs, horizon
+
+
+def _lq(y, i):
+    """Lower-triangular ``L`` of ``[Y_p; Y_f] / sqrt(j) = L Q^T``, shape (2 i m, 2 i m)."""
+    n_steps, m = y.shape
+    j = n_steps - 2 * i + 1
+    H = sliding_window_view(y, 2 * i, axis=0)          # (j, m, 2i): H[t, :, s] = y_{t+s}
+    H = H.transpose(0, 2, 1).reshape(j, 2 * i * m)     # row t: [y_t, .., y_{t+2i-1}]
+    R = np.linalg.qr(H, mode="r")                      # (2 i m, 2 i m)
+    # fix signs so that diag(L) >= 0 (Q is not needed)
+    sign = np.where(np.diag(R) < 0, -1.0, 1.0)
+    return (sign[:, None] * R).T / np.sqrt(j)
+
+
+def _weighted_svd(L, i, m, weighting):
+    im = i * m
+    L21 = L[im:, :im]
+    if weighting == "cva":
+        Lf = np.linalg.cholesky(L[im:, :] @ L[im:, :].T)
+        M = sla.solve_triangular(Lf, L21, lower=True)
+    else:
+        Lf = None
+        M = L21
+    U, s, _ = np.linalg.svd(M)
+    return U, s, Lf
+
+
+def subspace_singular_values(pol, fs, horizon, weighting: str = "cva") -> np.ndarray:
+    """All ``horizon * n_modes`` singular values of step 2 of the module docstring.
+
+    For order selection plots: a gap after the n-th value suggests order n. With
+    ``"cva"`` they are the canonical correlations between past and future.
+    The mean of ``pol`` is removed; ``n_steps >= 20 horizon n_modes + 2 horizon - 1``.
+    """
+    y, fs, i = _check(pol, fs, horizon, weighting=weighting)
+    _, s, _ = _weighted_svd(_lq(y, i), i, y.shape[1], weighting)
+    return s
+
+
+def subspace(pol, order, fs, horizon=None, weighting: str = "cva", return_info: bool = False,
+             max_radius: float = MAX_RADIUS):
+    """Stochastic subspace identification of the measured sequence (module docstring).
+
+    Parameters
+    ----------
+    pol : (n_steps,) or (n_steps, n_modes) POL measurement sequence; mean removed.
+        Several modes (tip and tilt) are identified jointly, with one state space.
+    order : int >= 1, number of states ``n`` (at most ``horizon * n_modes``).
+    fs : float > 0, sampling rate in Hz.
+    horizon : int, block rows ``i`` of past and future, ``>= order // n_modes + 1``;
+        default :func:`default_horizon`.
+    weighting : ``"cva"`` or ``"n4sid"``.
+    return_info : also return a :class:`SubspaceInfo`.
+    max_radius : float in (0, 1), bound on the spectral radius enforced by the correction.
+
+    Returns
+    -------
+    DisturbanceModel in innovation form (``B = K L``, ``D = L``, ``L L^T`` the
+    innovation covariance), or (model, SubspaceInfo).
+
+    Raises
+    ------
+    LqgDesignError
+        For ``order < 1``, ``fs <= 0``, an unknown weighting, a horizon below the
+        minimum, NaN/inf or constant data, or
+        ``n_steps < 20 horizon n_modes + 2 horizon - 1``.
+    """
+    order = v.integer("order", order, minimum=1)
+    r = v.positive("max_radius", max_radius)
+    if r >= 1:
+        raise LqgDesignError(f"max_radius must be in (0, 1), got {max_radius!r}")
+    y, fs, i = _check(pol, fs, horizon, order, weighting)
+    m = y.shape[1]
+    im = i * m
+    n = order
+    L = _lq(y, i)
+    U, s, Lf = _weighted_svd(L, i, m, weighting)
+    if s[n - 1] <= 1e-12 * s[0]:
+        rank = int(np.sum(s > 1e-12 * s[0]))
+        raise LqgDesignError(
+            f"order must be at most the numerical rank of the projection ({rank}), got {order}")
+    Un = U[:, :n] * np.sqrt(s[:n])
+    gamma = Lf @ Un if Lf is not None else Un
+    C = gamma[:m]
+    up, down = gamma[:-m], gamma[m:]
+    A_raw = np.linalg.lstsq(up, down, rcond=None)[0]
+    A, corr = stable_least_squares(up, down, A_raw, max_radius=r)
+
+    # states on the row space of Q: X_i = Gamma_i^+ O_i, X_{i+1} = Gamma_{i-1}^+ O_{i-1}
+    Xi = np.hstack([np.linalg.lstsq(gamma, L[im:, :im], rcond=None)[0], np.zeros((n, m))])
+    Xnext = np.linalg.lstsq(up, L[im + m:, :im + m], rcond=None)[0]
+    Yii = L[im:im + m, :im + m]
+    w = Xnext - A @ Xi
+    e = Yii - C @ Xi
+    Q, S, R = w @ w.T, w @ e.T, e @ e.T
+    try:
+        K = solve_filter_riccati(A, C, (Q + Q.T) / 2, (R + R.T) / 2, S).K
+    except RiccatiError as exc:
+        raise LqgDesignError(
+            f"no Kalman gain for the identified model of order {order} ({exc}); "
+            "try a lower order or a longer record") from exc
+
+    form = InnovationForm(A, C, K, np.eye(m), fs)
+    innov = _innovations(form, y)
+    innov = innov[burn_in(form, innov.shape[0]):]
+    cov = innov.T @ innov / innov.shape[0]
+    model = DisturbanceModel.from_innovation(InnovationForm(A, C, K, (cov + cov.T) / 2, fs))
+    if return_info:
+        return model, SubspaceInfo(s, i, weighting, A_raw, corr)
+    return model
+
