@@ -1,0 +1,99 @@
+"""MICADO scenarios: components, exact PSDs, noise, reproducibility, bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+import pytest
+
+import lqgdesign as lq
+from lqgdesign import scenarios
+from lqgdesign.disturbances import PyramidNoise
+from lqgdesign.errors import LqgDesignError
+
+
+@pytest.fixture(scope="module")
+def full():
+    return scenarios.micado("atm+windshake+vibrations", magnitude=13.25, duration=10.0, seed=5)
+
+
+def test_structure(full):
+    assert full.disturbance.shape == (5000, 2)
+    assert full.loop == lq.Loop(500.0, 2) and full.fs == 500.0
+    assert set(full.psds) == {"atm", "windshake", "vibrations"} == set(full.components)
+    np.testing.assert_allclose(full.disturbance, sum(full.components.values()), rtol=1e-12)
+    np.testing.assert_allclose(full.noise_var, PyramidNoise().variance(13.25), rtol=1e-12)
+    for p in full.psds.values():
+        assert p.freqs[0] == 0 and p.freqs[-1] == 250.0 and p.n_modes == 2
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        full.fs = 1000.0
+    with pytest.raises(ValueError):
+        full.disturbance[0, 0] = 1.0                        # read-only
+    with pytest.raises(TypeError):
+        full.psds["extra"] = full.psds["atm"]                # read-only mapping
+
+
+def test_component_levels(full):
+    var = {k: p.variance() for k, p in full.psds.items()}
+    atm = np.sqrt(np.mean(var["atm"]))
+    assert abs(atm - 9.6) < 0.05                            # design note, per axis
+    # windshake scaled to 10 x atmospheric rms (continuous); frame averaging at 500 Hz
+    # removes < 0.1% of either (all their power is below 30 Hz)
+    np.testing.assert_allclose(np.sqrt(np.mean(var["windshake"])), 10 * atm, rtol=1e-3)
+    np.testing.assert_allclose(np.sqrt(var["vibrations"]), 42.0, rtol=1e-3)
+    np.testing.assert_allclose(full.total_psd().values, sum(p.values for p in full.psds.values()))
+
+
+def test_cases_share_the_atmosphere_for_one_seed(full):
+    atm_only = scenarios.micado("atm", seed=5)
+    assert set(atm_only.psds) == {"atm"}
+    np.testing.assert_array_equal(atm_only.disturbance, full.components["atm"])
+    other = scenarios.micado("atm", seed=6)
+    assert not np.allclose(other.disturbance, atm_only.disturbance)
+    ws = scenarios.micado("atm+windshake", seed=5)
+    np.testing.assert_array_equal(ws.components["windshake"], full.components["windshake"])
+
+
+def test_minimum_variance_runs_and_matches_the_vibration_model(full):
+    bound = lq.minimum_variance(full.total_psd(), full.loop, full.noise_var)
+    total = full.total_psd().variance()
+    assert np.all(bound > 0) and np.all(bound < total)
+    # the vibration component: cepstral bound from its table vs Riccati bound from its model
+    mv_psd = lq.minimum_variance(full.psds["vibrations"], full.loop, full.noise_var)
+    mv_model = lq.minimum_variance(full.models["vibrations"], full.loop, full.noise_var)
+    np.testing.assert_allclose(mv_psd, mv_model, rtol=0.02)   # table resolution 0.008 Hz
+
+
+def test_equivalent_layer_keeps_the_variance():
+    one = scenarios.micado("atm", seed=1, equivalent_layer=True)
+    many = scenarios.micado("atm", seed=1)
+    np.testing.assert_allclose(one.psds["atm"].variance(), many.psds["atm"].variance(),
+                               rtol=2e-3)
+    assert not np.allclose(one.psds["atm"].values, many.psds["atm"].values, rtol=0.1)
+
+
+def test_default_build_is_fast():
+    scenarios.micado(seed=0)                                # warm the cached tilt kernel
+    t0 = time.perf_counter()
+    scenarios.micado(seed=1)
+    assert time.perf_counter() - t0 < 2.0
+
+
+def test_strehl():
+    s = scenarios.micado("atm", duration=0.1, seed=0)
+    lod = 2200e-9 / 38.5 * 180 / np.pi * 3600e3
+    assert abs(lod - 11.8) < 0.05                           # design note
+    np.testing.assert_allclose(s.tip_tilt_strehl([0.0, lod**2]), [1.0, 1 / (1 + np.pi**2 / 2)])
+
+
+@pytest.mark.parametrize("kwargs, name", [
+    ({"case": "atm+vibrations"}, "case"), ({"magnitude": 30.0}, "magnitude"),
+    ({"magnitude": np.nan}, "magnitude"), ({"duration": 0.0}, "duration"),
+    ({"duration": -1.0}, "duration"), ({"duration": 0.001}, "duration"),
+    ({"seed": -3}, "seed"), ({"noise": PyramidNoise(fs=1000.0)}, "noise"),
+])
+def test_bad_input(kwargs, name):
+    with pytest.raises(LqgDesignError, match=name):
+        scenarios.micado(**kwargs)
