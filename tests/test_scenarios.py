@@ -97,3 +97,31 @@ def test_strehl():
 def test_bad_input(kwargs, name):
     with pytest.raises(LqgDesignError, match=name):
         scenarios.micado(**kwargs)
+
+
+def test_psd_figure_and_study(full, tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    from matplotlib.figure import Figure
+
+    from lqgdesign.report import cumulative_psds, micado_psd_figure, psd_comparison_figure
+
+    curves = cumulative_psds(full.psds)
+    assert list(curves) == ["atmospheric tilt", "+ windshake", "+ vibrations"]
+    np.testing.assert_allclose(curves["+ vibrations"].values, full.total_psd().values)
+    fig = micado_psd_figure(full)
+    assert isinstance(fig, Figure) and len(fig.axes) == 2
+    assert all(len(ax.get_lines()) == 3 for ax in fig.axes)
+    with pytest.raises(LqgDesignError, match="curves"):
+        psd_comparison_figure({})
+    with pytest.raises(LqgDesignError, match="scenario"):
+        micado_psd_figure(object())
+    spec = importlib.util.spec_from_file_location(
+        "micado_psd", Path(__file__).parents[1] / "studies" / "micado_psd.py")
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+    out = tmp_path / "psd.png"
+    assert study.main([str(out)]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["psd.png"]     # no temporary left

@@ -1,0 +1,48 @@
+"""Draw the MICADO disturbance PSDs: atmospheric tilt, plus windshake, plus vibrations.
+
+Usage: ``python studies/micado_psd.py [output.png] [--equivalent-layer]``
+(default ``micado_psd.png``). Prints the rms of each cumulative curve.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+
+import numpy as np
+
+from lqgdesign import scenarios
+from lqgdesign.report.psd_figures import cumulative_psds, micado_psd_figure
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("output", nargs="?", default="micado_psd.png", help="image path")
+    parser.add_argument("--equivalent-layer", action="store_true",
+                        help="one layer at 9.79 m/s instead of the ESO 35-layer profile")
+    args = parser.parse_args(argv)
+    sc = scenarios.micado("atm+windshake+vibrations", duration=10.0, seed=0,
+                          equivalent_layer=args.equivalent_layer)
+    for label, p in cumulative_psds(sc.psds).items():
+        rms = np.sqrt(p.variance())
+        print(f"{label:20s} tip {rms[0]:8.2f} mas rms   tilt {rms[1]:8.2f} mas rms")
+    fig = micado_psd_figure(sc)
+    # write next to the target, then rename: never leave a half-written image
+    out = os.path.abspath(args.output)
+    ext = os.path.splitext(out)[1] or ".png"
+    fd, tmp = tempfile.mkstemp(suffix=ext, dir=os.path.dirname(out))
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=120)
+        os.replace(tmp, out)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
