@@ -232,3 +232,16 @@ def test_bad_sampling_arguments():
         tilt_model(L0=np.inf).sampled_psd(500.0)
     with pytest.raises(LqgDesignError, match="seed"):
         tilt.series(10, 500.0, seed=-1)
+
+
+def test_bad_synthesis_arguments():
+    from lqgdesign.disturbances.psd_series import frequency_grid as grid
+
+    with pytest.raises(LqgDesignError, match="psd"):
+        synthesize(np.ones(10), 10)
+    with pytest.raises(LqgDesignError, match="n_grid"):
+        grid(500.0, 1001)
+    with pytest.raises(LqgDesignError, match="fs"):
+        grid(0.0, 1024)
+    with pytest.raises(LqgDesignError, match="n_alias"):
+        tilt_model().sampled_psd(500.0, 1024, n_alias=-1)

@@ -35,11 +35,15 @@ Accuracy (stated, and checked in the tests)
     Bessel oscillation, 1e-6 tail truncation) and interpolated log-log. Above
     ``q = 1000`` (``f > 1000 v / D``, 150 Hz for v = 5.8 m/s) the Kolmogorov
     asymptote ``G ~ q^(-17/3)`` is used with its analytic constant (Bessel
-    oscillation averaged, ``J2^2(x) -> 1 / (pi x)``); between grid points the
-    small ripple of a single layer's exact PSD (a few % for ``q > 30``) is not
-    resolved. Below ``q_lo`` the exact low-frequency laws are used: for finite
-    ``L0`` the along-wind PSD vanishes as ``f^2`` and the cross-wind PSD is
-    flat; for infinite ``L0`` both go as ``f^(-2/3)``.
+    oscillation averaged, ``J2^2(x) -> 1 / (pi x)``). The along-wind PSD of a
+    single layer has notches (zeros of J2) and, for ``q > 10``, a ripple of up to
+    ~10% about that asymptote that averages out over a decade; the grid samples
+    but does not resolve them (a sum of layers smooths them). Below ``q_lo``
+    the exact low-frequency laws are used: for finite ``L0`` the along-wind PSD
+    vanishes as ``f^2`` and the cross-wind PSD is flat; for infinite ``L0`` both
+    go as ``f^(-2/3)``; ``q_lo = 1e-3 min(D / L0, 1)`` (``1e-5`` for infinite
+    ``L0``). Measured: the integral of the temporal PSD agrees with the direct
+    spatial integral (:meth:`AtmosphericTilt.variance`) to 0.2%.
 
 Units: tip and tilt in mas on sky, PSDs one-sided in mas^2/Hz. ``r0`` is given at
 zenith at ``wavelength``; along the line of sight at zenith angle ``z`` it is

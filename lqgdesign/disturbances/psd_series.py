@@ -53,7 +53,7 @@ def frequency_grid(fs, n_grid: int = DEFAULT_GRID) -> np.ndarray:
     return np.arange(n_grid // 2 + 1) * (fs / n_grid)
 
 
-def sampled_psd(psd, freqs, fs, n_alias: int = 8) -> np.ndarray:
+def sampled_psd(psd, freqs, fs, n_alias: int = 4) -> np.ndarray:
     """One-sided PSD of the frame-averaged, sampled disturbance (see module docstring).
 
     Parameters
@@ -64,10 +64,12 @@ def sampled_psd(psd, freqs, fs, n_alias: int = 8) -> np.ndarray:
     freqs : array of frequencies in [0, fs/2].
     fs : float, frame rate in Hz (> 0).
     n_alias : int
-        Folded bands kept on each side (``|n| <= n_alias``). With ``sinc^2``
-        weights ``<= 1 / (pi n)^2`` and a PSD that falls at least as ``f^-2``,
-        the neglected bands carry less than ``1e-4`` of the aliased power
-        for the default 8.
+        Folded bands kept on each side (``|n| <= n_alias``, >= 0). Band ``n`` is
+        weighted by ``sinc^2 <= 1 / (pi n)^2`` and, for a PSD falling as
+        ``f^-p``, carries ``~ n^-(p+2)`` of the power: for the atmospheric tilt
+        (``p = 17/3``) bands beyond 4 change the sampled PSD by < 1e-5; for a
+        table that ends at fs/2 only ``n = 0, -1`` contribute. Not suited to
+        PSDs that stay flat to high frequency (use a discrete model instead).
     """
     fs = v.positive("fs", fs)
     f = v.matrix("freqs", freqs, ndim=1)
