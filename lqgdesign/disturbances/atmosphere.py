@@ -141,7 +141,9 @@ class Profile:
     @classmethod
     def eso35_median(cls) -> Profile:
         """ESO 35-layer median profile (ESO-258292, values as in TIPTOP's MICADO_SCAO.ini, MIT)."""
-        return cls.from_json(resources.files("lqgdesign") / "data" / "eso35_median_profile.json")
+        ref = resources.files("lqgdesign") / "data" / "eso35_median_profile.json"
+        with resources.as_file(ref) as path:
+            return cls.from_json(path)
 
 
 @dataclass(frozen=True, eq=False)

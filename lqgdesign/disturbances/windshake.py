@@ -99,8 +99,9 @@ class Windshake:
     @classmethod
     def elt(cls, diameter=38.5) -> Windshake:
         """The ELT windshake PSD, 8 m/s on M2 (ESO, via TIPTOP; MIT)."""
-        return cls.from_fits(resources.files("lqgdesign") / "data" / "elt_windshake_psd_8ms.fits",
-                             diameter)
+        ref = resources.files("lqgdesign") / "data" / "elt_windshake_psd_8ms.fits"
+        with resources.as_file(ref) as path:
+            return cls.from_fits(path, diameter)
 
     # ------------------------------------------------------------------ scaling
     def rms(self) -> float:
