@@ -97,7 +97,7 @@ def test_singular_values(scenario, cva_fit):
     n = true.order
     assert s[n - 1] > 5 * s[n]
     np.testing.assert_allclose(subspace_singular_values(y, FS, info.horizon), s, rtol=1e-10)
-    # default horizon stated in the docstring: max(2 ceil(order / m), 30)
+    # default horizon stated in the docstring: max(3 ceil(order / m), 30)
     assert info.horizon == 30
 
 
