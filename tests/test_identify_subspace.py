@@ -1,11 +1,14 @@
 """Subspace identification: vibration frequencies, prediction error, multi-output, correction."""
 
+import warnings
+
 import numpy as np
 import pytest
 
 from lqgdesign import DisturbanceModel, LqgDesignError
 from lqgdesign._linalg import spectral_radius
 from lqgdesign.identify import (
+    IdentificationWarning,
     prediction_error,
     stable_least_squares,
     subspace,
@@ -132,8 +135,12 @@ def test_unstable_raw_estimate_is_corrected():
     found = 0
     for seed in range(5):
         y = _record(true, 1000, np.random.default_rng(seed))
-        model, info = subspace(y, true.order, FS, horizon=10, return_info=True)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            model, info = subspace(y, true.order, FS, horizon=10, return_info=True)
         c = info.correction
+        # a correction is always announced, and only then
+        assert c.corrected == any(issubclass(w.category, IdentificationWarning) for w in caught)
         assert spectral_radius(model.A) < 1
         if not c.corrected:
             continue
@@ -203,7 +210,10 @@ def test_too_short():
     # 196 fail and the default horizon is reduced to fit 200
     with pytest.raises(LqgDesignError, match="at least 197 samples"):
         subspace(y[:196], 8, FS)
-    assert subspace(y, 8, FS, return_info=True)[1].horizon == 9
+    with warnings.catch_warnings():
+        # order 8 on 200 white samples may well need the stability correction: not the point
+        warnings.simplefilter("ignore", IdentificationWarning)
+        assert subspace(y, 8, FS, return_info=True)[1].horizon == 9
 
 
 def test_nan_and_constant():

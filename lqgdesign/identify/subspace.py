@@ -20,8 +20,9 @@ columns, split into the past ``Y_p`` (block rows ``0 .. i-1``) and the future
    first block row and ``A`` the least-squares solution of the shift invariance
    ``Gamma_up A = Gamma_down`` (``Gamma_i`` without its last / first block row).
    If ``A`` has spectral radius ``>= max_radius``, it is replaced by the convex
-   stable least-squares refit of :mod:`lqgdesign.identify.stabilize`, and the
-   correction is reported.
+   stable least-squares refit of :mod:`lqgdesign.identify.stabilize`; the
+   correction is reported in ``SubspaceInfo.correction`` and by an
+   :class:`~lqgdesign.identify.IdentificationWarning`.
 4. Kalman gain by regression on the estimated state sequence (VODM sec. 3.3,
    "Algorithm 2"): ``X_i = Gamma_i^+ O_i`` and ``X_{i+1} = Gamma_{i-1}^+ O_{i-1}``
    (``O_{i-1}`` projects block rows ``i+1 .. 2i-1`` on block rows ``0 .. i``);
@@ -51,6 +52,7 @@ is short. The record must give at least ``10`` Hankel columns per Hankel row:
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,7 +64,12 @@ from ..errors import LqgDesignError, RiccatiError
 from ..models import DisturbanceModel, InnovationForm
 from ..riccati import solve_filter_riccati
 from .diagnostics import _centred, _innovations, burn_in
-from .stabilize import MAX_RADIUS, StabilityCorrection, stable_least_squares
+from .stabilize import (
+    MAX_RADIUS,
+    IdentificationWarning,
+    StabilityCorrection,
+    stable_least_squares,
+)
 
 WEIGHTINGS = ("cva", "n4sid")
 #: Hankel columns required per Hankel row
@@ -227,6 +234,12 @@ def subspace(pol, order, fs, horizon=None, weighting: str = "cva", return_info: 
     up, down = gamma[:-m], gamma[m:]
     A_raw = np.linalg.lstsq(up, down, rcond=None)[0]
     A, corr = stable_least_squares(up, down, A_raw, max_radius=r)
+    if corr.corrected:
+        warnings.warn(
+            f"subspace: the least-squares A had spectral radius {corr.rho_raw:.6g} >= {r:g}; "
+            f"refitted under a stability constraint (radius {corr.rho:.6g}, relative change "
+            f"{corr.relative_change:.3g}); see SubspaceInfo.correction",
+            IdentificationWarning, stacklevel=2)
 
     # states on the row space of Q: X_i = Gamma_i^+ O_i, X_{i+1} = Gamma_{i-1}^+ O_{i-1}
     Xi = np.hstack([np.linalg.lstsq(gamma, L[im:, :im], rcond=None)[0], np.zeros((n, m))])
