@@ -216,6 +216,16 @@ def test_too_short():
         assert subspace(y, 8, FS, return_info=True)[1].horizon == 9
 
 
+def test_minimum_horizon_two_modes():
+    y = np.random.default_rng(1).standard_normal((3000, 2))
+    # order 5 from 2 outputs: Gamma_up has (i - 1) 2 rows >= 5 only for i >= 4
+    with pytest.raises(LqgDesignError, match=r"horizon must be >= ceil\(.*\) \+ 1 = 4"):
+        subspace(y, 5, FS, horizon=3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IdentificationWarning)   # white data: not the point
+        assert subspace(y, 5, FS, horizon=4).order == 5
+
+
 def test_nan_and_constant():
     y = np.random.default_rng(0).standard_normal((3000, 2))
     y[5, 1] = np.inf

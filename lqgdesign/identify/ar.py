@@ -171,7 +171,7 @@ def _fb_ls(x, p, r):
         warnings.warn(
             f"least-squares AR({p}) had {int(bad.sum())} root(s) with modulus >= {r:g}; "
             "reflected inside the unit circle (and shrunk to max_radius where needed)",
-            IdentificationWarning, stacklevel=4)
+            IdentificationWarning, stacklevel=3)
     s2 = float(np.mean((target - reg @ a) ** 2))
     return a, s2, int(bad.sum())
 
@@ -213,7 +213,7 @@ def _var_ls(y, p, r):
         n_fix = 1
         warnings.warn(
             f"least-squares vector AR({p}) had spectral radius {rho:.6g} >= {r:g}; "
-            f"roots scaled by {c:.6g}", IdentificationWarning, stacklevel=4)
+            f"roots scaled by {c:.6g}", IdentificationWarning, stacklevel=3)
     coef = phi.transpose(0, 2, 1).reshape(p * m, m)
     e = target - reg @ coef
     cov = e.T @ e / e.shape[0]

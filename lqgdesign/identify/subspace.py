@@ -44,8 +44,9 @@ overdetermined and the finite-memory states of step 4 are close to the
 steady-state Kalman estimates (on the order-40 benchmark, i = 40 gives a 15 %
 larger one-step prediction error than i = 60, which is within 1 % of optimal),
 and never below 30 samples so that the past holds a few periods of vibrations
-down to ~20 Hz at 500 Hz; it is reduced, not below the minimum, when the record
-is short. The record must give at least ``10`` Hankel columns per Hankel row:
+down to ~20 Hz at 500 Hz; it is reduced, when the record is short, but not
+below the minimum ``ceil(order / m) + 1`` (for which ``Gamma_up`` has at least
+``order`` rows). The record must give at least ``10`` Hankel columns per Hankel row:
 ``n_steps >= 20 i m + 2 i - 1``.
 """
 
@@ -101,9 +102,14 @@ class SubspaceInfo:
 
 def default_horizon(order: int, n_modes: int, n_steps: int) -> int:
     """The default horizon of the module docstring, limited by the record length."""
-    i_min = order // n_modes + 1
+    i_min = _min_horizon(order, n_modes)
     i_max = _max_horizon(n_modes, n_steps)
     return max(i_min, min(max(3 * math.ceil(order / n_modes), MIN_DEFAULT_HORIZON), i_max))
+
+
+def _min_horizon(order: int, m: int) -> int:
+    # Gamma_up, (i - 1) m rows, must have full column rank n for the shift invariance
+    return math.ceil(order / m) + 1
 
 
 def _max_horizon(m: int, n_steps: int) -> int:
@@ -121,14 +127,14 @@ def _check(pol, fs, horizon, order=None, weighting="cva"):
     raw = v.series("pol", pol)
     n_steps, m = raw.shape
     if order is not None:
-        i_min = order // m + 1
+        i_min = _min_horizon(order, m)
         if horizon is None:
             horizon = default_horizon(order, m, n_steps)
         else:
             horizon = v.integer("horizon", horizon, minimum=1)
             if horizon < i_min:
                 raise LqgDesignError(
-                    f"horizon must be >= order // n_modes + 1 = {i_min} for order {order}, "
+                    f"horizon must be >= ceil(order / n_modes) + 1 = {i_min} for order {order}, "
                     f"got {horizon}")
     else:
         horizon = v.integer("horizon", horizon, minimum=1)
@@ -196,7 +202,7 @@ def subspace(pol, order, fs, horizon=None, weighting: str = "cva", return_info: 
         Several modes (tip and tilt) are identified jointly, with one state space.
     order : int >= 1, number of states ``n`` (at most ``horizon * n_modes``).
     fs : float > 0, sampling rate in Hz.
-    horizon : int, block rows ``i`` of past and future, ``>= order // n_modes + 1``;
+    horizon : int, block rows ``i`` of past and future, ``>= ceil(order / n_modes) + 1``;
         default :func:`default_horizon`.
     weighting : ``"cva"`` or ``"n4sid"``.
     return_info : also return a :class:`SubspaceInfo`.
