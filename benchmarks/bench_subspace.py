@@ -13,7 +13,9 @@ error on an independent validation record relative to that of the true
 model's Kalman predictor (1 is optimal), and the residual variance of the LQG
 built on the identified POL model (``lqgdesign.lqg`` with the noise variance
 estimated by ``noise_variance`` from the training record) relative to
-``lqgdesign.minimum_variance`` of the true model (1 is optimal), per mode.
+``lqgdesign.minimum_variance`` of the true model (1 is optimal), per mode; and
+the same with the true noise variance, to separate model error from the error
+of the noise estimate.
 
 Every peer's model is put into the same innovation form: its ``A`` and ``C``,
 its Kalman gain (its own, or from its ``Q, R, S`` by the toolbox's Riccati
@@ -27,6 +29,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import os
 import time
 import warnings
 
@@ -140,8 +143,9 @@ def main():
         methods.append((name, sippy(fit) if fit else nfoursid_fit, mod))
 
     print(f"\n{'method':18s} {'time s':>8s} {'pe/pe_opt tip':>14s} {'tilt':>7s} "
-          f"{'LQG/MV tip':>11s} {'tilt':>7s}  note")
+          f"{'LQG/MV tip':>11s} {'tilt':>7s} {'(true nv) tip':>14s} {'tilt':>7s}  note")
     base_time = None
+    timings = []
     for name, fit, _ in methods:
         reps = 3 if name.startswith("lqgdesign") else 1
         times, note = [], ""
@@ -159,18 +163,27 @@ def main():
             continue
         t = min(times)
         base_time = base_time or t
+        timings.append((name, t))
         pe = prediction_error(model, valid) / pe_true
-        try:
-            ctrl = lq.lqg(model, LOOP, nv_est)
-            res = lq.residual_variance(ctrl, true, LOOP, NOISE_VAR) / bound
-        except lq.LqgDesignError as exc:
-            res = np.full(2, np.nan)
-            note = f"LQG failed: {exc}"[:60]
-        print(f"{name:18s} {t:8.3f} {pe[0]:14.4f} {pe[1]:7.4f} {res[0]:11.4f} {res[1]:7.4f}  "
-              f"x{t / base_time:.1f} time {note}")
-    print("\npe/pe_opt: one-step prediction error variance on the validation record over that "
+        res = []
+        for nv in (nv_est, NOISE_VAR):
+            try:
+                ctrl = lq.lqg(model, LOOP, nv)
+                res.append(lq.residual_variance(ctrl, true, LOOP, NOISE_VAR) / bound)
+            except lq.LqgDesignError as exc:
+                res.append(np.full(2, np.nan))
+                note = f"LQG failed: {exc}"[:60]
+        print(f"{name:18s} {t:8.3f} {pe[0]:14.4f} {pe[1]:7.4f} {res[0][0]:11.4f} "
+              f"{res[0][1]:7.4f} {res[1][0]:14.4f} {res[1][1]:7.4f}  x{t / base_time:.1f} time "
+              f"{note}")
+    ours_time = min(t for name, t in timings if name.startswith("lqgdesign"))
+    print(f"\ntarget: lqgdesign subspace of order {ORDER} from {N} x 2 samples in < 2 s: "
+          f"{'met' if ours_time < 2 else 'NOT met'} ({ours_time:.3f} s; load average "
+          f"{os.getloadavg()[0]:.2f} on {os.cpu_count()} cores)")
+    print("pe/pe_opt: one-step prediction error variance on the validation record over that "
           "of the true Kalman predictor; LQG/MV: residual variance of lqg(model, noise_var "
-          "estimated) on the true disturbance over the minimum-variance bound; x: time "
+          "estimated) on the true disturbance over the minimum-variance bound ('true nv': with "
+          "the true noise_var instead); x: time "
           "relative to lqgdesign cva (best of 3 for lqgdesign, one run for peers)")
 
 
