@@ -7,7 +7,7 @@ import pytest
 
 from lqgdesign import DisturbanceModel, LqgDesignError
 from lqgdesign._linalg import spectral_radius
-from lqgdesign.identify import IdentificationWarning, ar
+from lqgdesign.identify import IdentificationWarning, ar, stabilize_roots
 
 FS = 500.0
 N = 20_000
@@ -99,6 +99,36 @@ def test_least_squares_unstable_roots_are_corrected():
     # shrinking is radial: the frequency is kept
     np.testing.assert_allclose(np.abs(np.angle(roots)), w, rtol=1e-6)
     assert spectral_radius(model.A) < 1
+
+
+def test_reflection_keeps_the_spectrum_shape():
+    """Reflecting roots outside the unit circle rescales |A(e^jw)|^2 by a constant."""
+    roots = np.array([1.25, 0.9 * np.exp(0.7j), 0.9 * np.exp(-0.7j), 1.1 * np.exp(2j),
+                      1.1 * np.exp(-2j)])
+    a = -np.real(np.poly(roots))[1:]
+    a_new, n_fix = stabilize_roots(a, 0.9999)
+    assert n_fix == 3
+    new_roots = np.roots([1.0, *(-a_new)])
+    assert np.max(np.abs(new_roots)) < 1
+    np.testing.assert_allclose(np.sort(np.abs(new_roots)), np.sort([0.8, 0.9, 0.9, 1 / 1.1,
+                                                                     1 / 1.1]), rtol=1e-10)
+    w = np.linspace(0, np.pi, 50)
+    z = np.exp(-1j * np.outer(w, np.arange(1, 6)))
+    ratio = np.abs(1 - z @ a) ** 2 / np.abs(1 - z @ a_new) ** 2
+    # the constant is the product of |z|^2 over the reflected roots: 1.25^2 1.1^4
+    np.testing.assert_allclose(ratio, 1.25**2 * 1.1**4, rtol=1e-9)
+    # stable coefficients come back unchanged
+    assert stabilize_roots([0.5], 0.9999) == (pytest.approx([0.5]), 0)
+
+
+def test_joint_least_squares_is_shrunk_when_unstable():
+    """Two noise-free sinusoids: the vector AR(2) has roots on the unit circle."""
+    k = np.arange(3000)
+    y = np.column_stack([np.sin(0.2 * k), np.sin(0.9 * k + 1.0)])
+    with pytest.warns(IdentificationWarning, match="scaled"):
+        model, info = ar(y, 2, FS, joint=True, return_info=True)
+    assert info.corrected[0] == 1
+    np.testing.assert_allclose(spectral_radius(model.A), 0.9999, rtol=1e-9)
 
 
 @pytest.mark.parametrize("method", ["burg", "yule-walker"])

@@ -7,7 +7,7 @@ Every identification function takes the POL measurement sequence ``pol``
 innovation form, ``DisturbanceModel.from_innovation(InnovationForm(A, C, K, cov, fs))``.
 """
 
-from .ar import ArInfo, ar
+from .ar import ArInfo, ar, stabilize_roots
 from .diagnostics import (
     LjungBox,
     OrderSelection,
@@ -26,8 +26,8 @@ from .subspace import SubspaceInfo, default_horizon, subspace, subspace_singular
 __all__ = [
     "ArInfo", "IdentificationWarning", "LjungBox", "OrderSelection", "StabilityCorrection",
     "SubspaceInfo", "aic", "ar", "bic", "count_params", "default_horizon", "innovations",
-    "ljung_box", "noise_variance", "prediction_error", "select_order", "stable_least_squares",
-    "subspace", "subspace_singular_values",
+    "ljung_box", "noise_variance", "prediction_error", "select_order", "stabilize_roots",
+    "stable_least_squares", "subspace", "subspace_singular_values",
 ]
 
 # refine.py and denoise.py are written by another helper at the same time; until they

@@ -159,21 +159,35 @@ def _fb_regression(x, p):
 
 def _fb_ls(x, p, r):
     reg, target = _fb_regression(x, p)
-    a = np.linalg.lstsq(reg, target, rcond=None)[0]
-    roots = np.roots(np.concatenate([[1.0], -a]))
-    bad = np.abs(roots) >= r
-    if np.any(bad):
-        out = np.abs(roots) > 1
-        roots[out] = 1 / np.conj(roots[out])
-        big = np.abs(roots) > r
-        roots[big] *= r / np.abs(roots[big])
-        a = -np.real(np.poly(roots))[1:]
+    a, n_fix = stabilize_roots(np.linalg.lstsq(reg, target, rcond=None)[0], r)
+    if n_fix:
         warnings.warn(
-            f"least-squares AR({p}) had {int(bad.sum())} root(s) with modulus >= {r:g}; "
+            f"least-squares AR({p}) had {n_fix} root(s) with modulus >= {r:g}; "
             "reflected inside the unit circle (and shrunk to max_radius where needed)",
             IdentificationWarning, stacklevel=3)
     s2 = float(np.mean((target - reg @ a) ** 2))
-    return a, s2, int(bad.sum())
+    return a, s2, n_fix
+
+
+def stabilize_roots(coeffs, max_radius: float = MAX_RADIUS) -> tuple[np.ndarray, int]:
+    """AR coefficients with every root of ``z^p - a_1 z^{p-1} - .. - a_p`` inside ``max_radius``.
+
+    A root ``z`` with ``|z| > 1`` is reflected to ``1 / conj(z)``: the factor
+    ``|1 - z e^{-jw}|^2 = |z|^2 |1 - e^{-jw} / conj(z)|^2`` changes by a constant only,
+    so the shape of the AR spectrum is kept (Kay 1988, sec. 6.4). A root still at
+    or beyond ``max_radius`` is moved radially onto it (frequency kept). Returns
+    the new coefficients and the number of roots changed.
+    """
+    a = v.matrix("coeffs", coeffs, ndim=1)
+    roots = np.roots(np.concatenate([[1.0], -a]))
+    bad = np.abs(roots) >= max_radius
+    if not np.any(bad):
+        return a, 0
+    out = np.abs(roots) > 1
+    roots[out] = 1 / np.conj(roots[out])
+    big = np.abs(roots) > max_radius
+    roots[big] *= max_radius / np.abs(roots[big])
+    return -np.real(np.poly(roots))[1:], int(bad.sum())
 
 
 def _burg(x, p):
