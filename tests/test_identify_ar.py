@@ -20,7 +20,7 @@ def _standard_errors(coeffs, sigma2, n):
 
     ``Gamma_p`` is the covariance of ``[d_{k-1} .. d_{k-p}]``, the true model's
     stationary state covariance (Stein equation) - an independent route from
-    the estimators (Box & Jenkins, *Time Series Analysis*, 1976, sec. 7.2.6).
+    the estimators (Box & Jenkins, *Time Series Analysis*, 1976, ch. 7).
     """
     true = DisturbanceModel.ar(coeffs, sigma2, FS)
     gamma = true.state_covariance()
@@ -79,7 +79,7 @@ def test_joint_vector_ar_recovers_coupling():
     true = DisturbanceModel(phi, L, phi, L, FS)     # VAR(1): x_k = p_{k-1}
     y = true.simulate(N, seed=4)
     model, info = ar(y, 1, FS, joint=True, return_info=True)
-    # cov(vec Phi hat) = Sigma_e kron Gamma^{-1} / N (Lutkepohl 2005, sec. 3.2.2)
+    # cov(vec Phi hat) = Sigma_e kron Gamma^{-1} / N (Lutkepohl 2005, sec. 3.2)
     gamma = true.state_covariance()
     se = np.sqrt(np.outer(np.diag(cov), np.diag(np.linalg.inv(gamma))) / N)
     assert np.all(np.abs(info.coeffs[0] - phi) < 4 * se)

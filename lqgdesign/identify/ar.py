@@ -12,7 +12,7 @@ with blocks: ``C = [Phi_1 .. Phi_p]``, ``A`` block companion, ``K = [I; 0; ..]``
 The mean of ``pol`` is removed before fitting.
 
 Estimators (P. Stoica and R. Moses, *Spectral Analysis of Signals*, Prentice
-Hall 2005, sec. 3.4 and 3.9; S. M. Kay, *Modern Spectral Estimation*, 1988, ch. 7):
+Hall 2005, ch. 3; S. M. Kay, *Modern Spectral Estimation*, Prentice Hall 1988, ch. 7):
 
 ``"ls"``
     Forward-backward least squares (the modified covariance method): the
@@ -174,7 +174,7 @@ def stabilize_roots(coeffs, max_radius: float = MAX_RADIUS) -> tuple[np.ndarray,
 
     A root ``z`` with ``|z| > 1`` is reflected to ``1 / conj(z)``: the factor
     ``|1 - z e^{-jw}|^2 = |z|^2 |1 - e^{-jw} / conj(z)|^2`` changes by a constant only,
-    so the shape of the AR spectrum is kept (Kay 1988, sec. 6.4). A root still at
+    so the shape of the AR spectrum is kept. A root still at
     or beyond ``max_radius`` is moved radially onto it (frequency kept). Returns
     the new coefficients and the number of roots changed.
     """

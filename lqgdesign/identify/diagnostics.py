@@ -13,7 +13,7 @@ of ``pol`` is removed first: the models describe zero-mean fluctuations.
 References: H. Akaike, IEEE Trans. Autom. Control 19 (1974) 716 (AIC);
 G. Schwarz, Ann. Stat. 6 (1978) 461 (BIC); G. M. Ljung and G. E. P. Box,
 Biometrika 65 (1978) 297 (portmanteau test); L. Ljung, *System Identification*,
-2nd ed., Prentice Hall 1999, sec. 16.4 (order selection by cross-validation).
+2nd ed., Prentice Hall 1999, ch. 16 (order selection, cross-validation).
 """
 
 from __future__ import annotations
@@ -153,7 +153,7 @@ def count_params(model: DisturbanceModel) -> int:
     """Free parameters of a general innovation-form model: ``2 n m + m (m + 1) / 2``.
 
     ``A, C, K`` carry ``n^2 + 2 n m`` numbers of which ``n^2`` are fixed by the
-    choice of state basis (Ljung 1999, sec. 4.3), and ``Sigma_e`` has
+    choice of state basis (Ljung 1999, ch. 4), and ``Sigma_e`` has
     ``m (m + 1) / 2``. Pass ``n_params`` explicitly for structured models (an AR
     of order p per mode has ``p + 1`` per mode).
     """
@@ -265,7 +265,7 @@ def select_order(pol, fs, orders, method: str = "subspace", criterion: str = "bi
     ``criterion="prediction"`` fits on the first ``1 - holdout`` of the record and
     scores by the one-step prediction error variance on the rest, relative to
     the variance of each mode and averaged over modes (cross-validation, Ljung
-    1999 sec. 16.4).
+    1999, ch. 16).
 
     Parameters
     ----------

@@ -10,9 +10,9 @@ the noise floor except at a few narrow vibration peaks. The estimate is
 with ``S_p`` Welch's PSD estimate (Hann window, 50 % overlap, mean removed) and
 ``b = median(chi2_nu) / nu`` the median bias of a PSD bin with
 ``nu = 2 n_segments`` degrees of freedom (P. D. Welch, IEEE Trans. Audio
-Electroacoust. 15 (1967) 70; Stoica & Moses 2005, sec. 2.7). The median, not the
-mean, makes a few bins taken by vibration peaks (e.g. 200 Hz at fs = 500 Hz)
-harmless.
+Electroacoust. 15 (1967) 70; P. Stoica and R. Moses, *Spectral Analysis of
+Signals*, 2005, ch. 2). The median, not the mean, makes a few bins taken by
+vibration peaks (e.g. 200 Hz at fs = 500 Hz) harmless.
 
 The band: with ``fmin`` given, ``[fmin, fs/2)``. Without it, the range
 ``[fs/8, fs/2)`` is cut into four equal bands and the smallest band median is

@@ -14,7 +14,7 @@ columns, split into the past ``Y_p`` (block rows ``0 .. i-1``) and the future
    analysis, W. E. Larimore, Proc. 29th IEEE CDC 1990, 596): ``W_1 = L_f^{-1}`` with
    ``L_f L_f^T = Y_f Y_f^T / j``, and the singular values are the canonical
    correlations between past and future (in [0, 1]). ``weighting="n4sid"``
-   (unweighted principal components, VODM sec. 3.3.2): ``W_1 = I``.
+   (unweighted principal components, VODM ch. 3): ``W_1 = I``.
    All ``i m`` singular values are returned for order selection.
 3. Extended observability matrix ``Gamma_i = W_1^{-1} U_n S_n^{1/2}``; ``C`` is its
    first block row and ``A`` the least-squares solution of the shift invariance
@@ -23,8 +23,9 @@ columns, split into the past ``Y_p`` (block rows ``0 .. i-1``) and the future
    stable least-squares refit of :mod:`lqgdesign.identify.stabilize`; the
    correction is reported in ``SubspaceInfo.correction`` and by an
    :class:`~lqgdesign.identify.IdentificationWarning`.
-4. Kalman gain by regression on the estimated state sequence (VODM sec. 3.3,
-   "Algorithm 2"): ``X_i = Gamma_i^+ O_i`` and ``X_{i+1} = Gamma_{i-1}^+ O_{i-1}``
+4. Kalman gain by regression on the estimated state sequence (VODM ch. 3,
+   their second stochastic algorithm): ``X_i = Gamma_i^+ O_i`` and
+   ``X_{i+1} = Gamma_{i-1}^+ O_{i-1}``
    (``O_{i-1}`` projects block rows ``i+1 .. 2i-1`` on block rows ``0 .. i``);
    the residuals of ``X_{i+1} = A X_i + rho_w`` and ``Y_{i|i} = C X_i + rho_v`` give
    ``Q, S, R`` (a sample covariance, so positive semi-definite: the estimated
