@@ -59,10 +59,11 @@ def test_too_much_noise_is_reduced_to_the_spectral_minimum():
     assert info.requested_noise_var[0] == 50.0
     # the largest admissible white part is the minimum of the two-sided spectrum
     # fs/2 S_p(f); on the fine grid the grid minimum is an upper bound, within 1e-6
-    # of the true minimum (a smooth minimum sampled every 6 mHz)
+    # of the true minimum (a smooth minimum sampled every 6 mHz); remove_noise backs
+    # off from its own bound by 1e-9 or 1e-6 relative: 1e-5 covers both
     phi_min = np.min(mp.psd(FREQS)) * FS / 2
     assert info.noise_var[0] <= phi_min * (1 + 1e-9)
-    assert info.noise_var[0] >= phi_min * (1 - 1e-6)
+    assert info.noise_var[0] >= phi_min * (1 - 1e-5)
     # what remains is the POL spectrum minus the noise removed
     # (absolute tolerance: 1e-8 of the POL spectrum's level where it is smallest)
     expect = mp.psd(FREQS) - 2 * info.noise_var[0] / FS

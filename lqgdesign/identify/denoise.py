@@ -34,13 +34,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import _validate as v
-from .._linalg import spectral_radius
+from .._linalg import freqresp, spectral_radius
 from ..errors import LqgDesignError, RiccatiError
 from ..models import DisturbanceModel, InnovationForm
 from ..riccati import solve_filter_riccati
 
 #: relative accuracy of the bisection on the admissible noise scale
-_BISECT_TOL = 1e-9
+_BISECT_TOL = 1e-6
+#: relative back-offs from the grid bound on the admissible noise scale, tried in turn
+_BACKOFF = (1e-9, 1e-6, 1e-3)
 #: largest accepted spectral radius of the denoised predictor A - K_d C at an admissible scale
 _MAX_PREDICTOR_RADIUS = 1.0 - 1e-9
 
@@ -83,8 +85,9 @@ def remove_noise(model_p: DisturbanceModel, noise_var, return_info: bool = False
         ``E[e e^T] = Sigma_d``, with spectrum ``Phi_p - diag(noise_var)``.
         If that spectrum is not positive on the unit circle (``noise_var``
         too large for the model), ``noise_var`` is scaled by the largest factor
-        ``s`` in [0, 1] that keeps it so (bisection, relative accuracy 1e-9,
-        the factor taken just inside the admissible set), and ``reduced`` says so.
+        ``s`` in [0, 1] that keeps it so (just inside the bound given by the
+        spectrum on a fine grid, else by bisection to relative accuracy 1e-6), and
+        ``reduced`` says so.
     """
     if not isinstance(model_p, DisturbanceModel):
         raise LqgDesignError(f"model_p must be a DisturbanceModel, got {type(model_p).__name__}")
@@ -99,19 +102,30 @@ def remove_noise(model_p: DisturbanceModel, noise_var, return_info: bool = False
         raise LqgDesignError(f"model_p has no innovation form: {exc}") from exc
     A, C, K, Sp = form_p.A, form_p.C, form_p.K, form_p.innovation_cov
 
-    scale = 1.0
-    result = _denoise(A, C, K, Sp, nv) if np.any(nv > 0) else form_p
-    if result is None:
-        lo, hi = 0.0, 1.0
-        best = form_p
-        while hi - lo > _BISECT_TOL:
-            mid = 0.5 * (lo + hi)
-            trial = _denoise(A, C, K, Sp, mid * nv)
-            if trial is None:
-                hi = mid
-            else:
-                lo, best = mid, trial
-        scale, result = lo, best
+    scale, result = 1.0, form_p
+    if np.any(nv > 0):
+        # The spectrum on a grid bounds the admissible scale from above (a grid minimum
+        # is >= the true minimum). Try the requested noise if the bound allows it, else
+        # just inside the bound (the Riccati equation is singular on the bound itself);
+        # bisect on [0, bound] only if that fails.
+        bound = _scale_bound(A, C, K, Sp, nv, model_p.fs)
+        trials = [1.0] if bound >= 1.0 else [bound * (1 - b) for b in _BACKOFF]
+        result = None
+        for s in trials:
+            result = _denoise(A, C, K, Sp, s * nv)
+            if result is not None:
+                scale = s
+                break
+        if result is None:
+            lo, hi, result = 0.0, min(bound, 1.0), form_p
+            while hi - lo > _BISECT_TOL * hi:
+                mid = 0.5 * (lo + hi)
+                trial = _denoise(A, C, K, Sp, mid * nv)
+                if trial is None:
+                    hi = mid
+                else:
+                    lo, result = mid, trial
+            scale = lo
     model = DisturbanceModel.from_innovation(
         InnovationForm(A, C, result.K, result.innovation_cov, model_p.fs))
     if not return_info:
@@ -120,6 +134,24 @@ def remove_noise(model_p: DisturbanceModel, noise_var, return_info: bool = False
     used.setflags(write=False)
     nv.setflags(write=False)
     return NoiseRemoval(model, used, nv, scale < 1.0, scale)
+
+
+def _scale_bound(A, C, K, Sp, nv, fs) -> float:
+    """Largest ``s`` with ``Phi_p - s diag(nv) >= 0`` at the points of a frequency grid.
+
+    ``Phi_p(z) = H Sp H^*``, ``H = I + C (zI - A)^{-1} K``, on 8193 points of [0, fs/2]
+    plus the frequencies of the poles of ``A - K C`` (where the spectrum dips).
+    """
+    lam = np.linalg.eigvals(A - K @ C)
+    f = np.concatenate([np.linspace(0.0, fs / 2, 8193),
+                        np.abs(np.angle(lam)) * fs / (2 * np.pi)])
+    H = freqresp(A, K, C, np.eye(C.shape[0]), np.exp(2j * np.pi * f / fs))
+    phi = H @ Sp @ np.conj(np.transpose(H, (0, 2, 1)))
+    # Phi - s N >= 0  <=>  s <= 1 / lambda_max(N^{1/2} Phi^{-1} N^{1/2}) on each point
+    sq = np.sqrt(nv)
+    M = sq[None, :, None] * np.linalg.inv(phi) * sq[None, None, :]
+    top = np.max(np.linalg.eigvalsh((M + np.conj(np.transpose(M, (0, 2, 1)))) / 2), axis=1)
+    return float(1.0 / np.max(top)) if np.max(top) > 0 else np.inf
 
 
 def _denoise(A, C, K, Sp, nv):

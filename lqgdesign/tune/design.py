@@ -1,0 +1,417 @@
+"""One-call data-driven LQG design: order and fudge-factor search scored on held-out data.
+
+Pipeline
+    1. ``pol`` (POL measurement ``p = d + n``, or a Telemetry that reconstructs it)
+       is split in time: the first ``1 - validation_fraction`` trains, the rest is
+       held out. The noise variance, if not given, is estimated from the whole
+       record with :func:`lqgdesign.identify.noise_variance`.
+    2. For each candidate order a model of ``p`` is identified on the training
+       part (:func:`lqgdesign.identify.subspace` or :func:`lqgdesign.identify.ar`),
+       the noise is removed (:func:`lqgdesign.identify.denoise.remove_noise`; if
+       the model cannot hold that much white noise, the largest admissible
+       part is removed), and for each fudge factor the LQG controller
+       :func:`lqgdesign.lqg` is built.
+    3. Each controller is scored on data it was not fitted on: the residual
+       variance against the held-out disturbance spectrum,
+       ``S_d = max(S_p - 2 noise_var / fs, 0)`` with ``S_p`` the Welch PSD of the
+       held-out POL (one segment of half the held-out length, Hann window, 50 %
+       overlap), computed by :func:`lqgdesign.residual_variance` (frequency
+       integration of the disturbance part, exact noise part). The score of a
+       candidate is the sum of that variance over the modes.
+    4. Coarse to fine: a geometric set of orders (2 to 64 states, more for
+       several modes) times half-decade fudges from 0.1 to 1e4; then the orders
+       between the best one's neighbours, and a bounded Brent search of
+       ``log10(fudge)`` around the best fudge. With ``refine=True`` the best
+       model is refined by :func:`lqgdesign.identify.refine.refine` (prediction
+       error ``delay`` steps ahead, the LQG's horizon) and kept if it scores better.
+
+The chosen candidate's model is the one fitted on the training part: its score
+is an honest held-out estimate of the selection criterion (slightly
+optimistic, since the same held-out data choose among the candidates).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from dataclasses import dataclass
+
+import control
+import numpy as np
+import scipy.optimize as so
+
+from .. import _validate as v
+from ..analysis import residual_variance
+from ..controllers import lqg
+from ..errors import LqgDesignError, RiccatiError
+from ..loop import Loop
+from ..models import DisturbanceModel, Psd
+
+#: default coarse orders (states for one mode)
+COARSE_ORDERS = (2, 4, 6, 8, 12, 16, 24, 32, 48, 64)
+#: default coarse fudge factors: half decades from 0.1 to 1e4
+COARSE_FUDGES = tuple(float(f) for f in np.logspace(-1, 4, 11))
+#: default held-out fraction of the record
+VALIDATION_FRACTION = 0.3
+#: shortest record accepted (samples): enough for a held-out Welch PSD and a small model
+MIN_STEPS = 1024
+#: shortest held-out and training parts (samples)
+MIN_PART = 256
+#: Brent tolerance on log10(fudge) in the fine search
+FUDGE_XTOL = 0.02
+
+#: dtype of :attr:`Design.candidates`
+CANDIDATE_DTYPE = np.dtype([("order", "i8"), ("states", "i8"), ("fudge", "f8"),
+                            ("score", "f8"), ("fit_time", "f8"), ("stage", "U8"),
+                            ("noise_removed", "f8")])
+
+METHODS = ("subspace", "ar")
+
+
+@dataclass(frozen=True, eq=False)
+class Design:
+    """Result of :func:`design`.
+
+    Attributes
+    ----------
+    controller : control.StateSpace from ``y`` to ``u`` (as :func:`lqgdesign.lqg` returns).
+    model : DisturbanceModel of the disturbance ``d`` the controller is built on.
+    pol_model : DisturbanceModel of the POL measurement it was obtained from.
+    order : the identification order of the chosen candidate.
+    fudge : the chosen fudge factor.
+    noise_var : (n_modes,) noise variance used for scoring (given or estimated).
+    filter_noise_var : (n_modes,) noise variance the filter was built with
+        (``noise_var``, or less when the model could not hold that much noise).
+    predicted_variance : (n_modes,) held-out residual variance of the chosen candidate.
+    loop : the Loop designed for.
+    candidates : structured array of every candidate (dtype :data:`CANDIDATE_DTYPE`):
+        order, states, fudge, score (summed over modes), fit time of the model (s),
+        stage ("coarse", "fine", "brent", "refined") and the fraction of
+        ``noise_var`` removed from the model.
+    method : identification method.
+    refined : True if the chosen model came out of prediction-error refinement.
+    time : seconds the design took.
+    """
+
+    controller: control.StateSpace
+    model: DisturbanceModel
+    pol_model: DisturbanceModel
+    order: int
+    fudge: float
+    noise_var: np.ndarray
+    filter_noise_var: np.ndarray
+    predicted_variance: np.ndarray
+    loop: Loop
+    candidates: np.ndarray
+    method: str
+    refined: bool
+    time: float
+
+    def summary(self) -> str:
+        """A short human-readable account of the design and the best candidates."""
+        c = self.candidates
+        finite = c[np.isfinite(c["score"])]
+        best = finite[np.argsort(finite["score"])][:5]
+        lines = [
+            f"LQG design ({self.method}{', refined' if self.refined else ''}): "
+            f"order {self.order} ({self.model.order} states), fudge {self.fudge:.4g}",
+            f"  loop: fs {self.loop.fs:g} Hz, delay {self.loop.delay}",
+            "  noise variance: " + ", ".join(f"{x:.4g}" for x in self.noise_var)
+            + " (filter: " + ", ".join(f"{x:.4g}" for x in self.filter_noise_var) + ")",
+            "  predicted residual variance (held out): "
+            + ", ".join(f"{x:.4g}" for x in self.predicted_variance)
+            + " (rms " + ", ".join(f"{math.sqrt(x):.4g}" for x in self.predicted_variance) + ")",
+            f"  {c.size} candidates ({c.size - finite.size} failed) in {self.time:.1f} s; best:",
+            "    order  states     fudge        score   stage",
+        ]
+        for row in best:
+            lines.append(f"    {row['order']:5d}  {row['states']:6d}  {row['fudge']:8.3g}  "
+                         f"{row['score']:11.5g}   {row['stage']}")
+        return "\n".join(lines)
+
+
+def design(pol, fs=None, delay=None, noise_var=None, orders=None, fudges=None,
+           method: str = "subspace", refine: bool = False,
+           validation_fraction: float = VALIDATION_FRACTION, progress=None, seed=None,
+           fine: bool = True) -> Design:
+    """Data-driven LQG design in one call (see the module docstring for the pipeline).
+
+    Parameters
+    ----------
+    pol : (n_steps,) or (n_steps, n_modes) POL measurement sequence (``n_steps >=
+        1024``), or a :class:`lqgdesign.telemetry.Telemetry` (its ``.pol()``, ``.fs``
+        and ``.delay`` are used).
+    fs : float > 0, frame rate in Hz (required for an array; must match a Telemetry's).
+    delay : int >= 1, loop delay in frames (default 2, or the Telemetry's).
+    noise_var : float or per mode, > 0; None estimates it with
+        :func:`lqgdesign.identify.noise_variance`.
+    orders : sequence of int >= 1, the coarse orders (identification ``order``
+        argument; for ``"ar"`` the AR order per mode). Default
+        :data:`COARSE_ORDERS` (times the number of modes for a joint subspace model).
+    fudges : sequence of float > 0, the coarse fudge factors (default :data:`COARSE_FUDGES`).
+    method : ``"subspace"`` or ``"ar"``.
+    refine : refine the best model by prediction-error minimisation.
+    validation_fraction : float in [0.1, 0.9], fraction of the record held out.
+    progress : None, True (print progress lines) or a callable taking one message string.
+    seed : None, int or numpy.random.Generator: validated and reserved; no step of
+        the design draws random numbers (it is deterministic).
+    fine : run the fine stages (orders between the best one's neighbours, Brent
+        search of the fudge).
+
+    Returns
+    -------
+    Design
+
+    Raises
+    ------
+    LqgDesignError
+        Too short, NaN/inf or constant data, ``fs <= 0``, ``delay < 1``,
+        ``noise_var <= 0``, orders < 1, fudges <= 0, an unknown method, a
+        validation fraction out of range, or no candidate that could be built.
+    """
+    t_start = time.perf_counter()
+    data, fs, delay = _input(pol, fs, delay)
+    m = data.shape[1]
+    if method not in METHODS:
+        raise LqgDesignError(f"method must be one of {METHODS}, got {method!r}")
+    frac = v.positive("validation_fraction", validation_fraction)
+    if not 0.1 <= frac <= 0.9:
+        raise LqgDesignError(f"validation_fraction must be in [0.1, 0.9], got {frac!r}")
+    v.rng(seed)
+    say = _progress(progress)
+    loop = Loop(fs, delay)
+    coarse_orders = _orders(orders, m, method)
+    coarse_fudges = _fudges(fudges)
+
+    from ..identify import noise_variance  # lazy: keeps tune importable on its own
+    if noise_var is None:
+        nv = np.asarray(noise_variance(data, fs), dtype=float).reshape(m)
+        if not np.all(np.isfinite(nv) & (nv > 0)):
+            raise LqgDesignError(
+                f"the estimated noise variance must be finite and > 0, got {nv}; pass noise_var")
+    else:
+        nv = v.per_mode("noise_var", noise_var, m)
+
+    n_val = int(round(frac * data.shape[0]))
+    train, held = data[:-n_val], data[-n_val:]
+    if min(train.shape[0], held.shape[0]) < MIN_PART:
+        raise LqgDesignError(
+            f"pol must leave at least {MIN_PART} samples for training and for validation, "
+            f"got {train.shape[0]} and {held.shape[0]}")
+    psd = _held_out_psd(held, fs, nv)
+
+    search = _Search(train, fs, loop, nv, psd, method, say)
+    n_coarse = len(coarse_orders)
+    for i, order in enumerate(coarse_orders):
+        search.evaluate(order, coarse_fudges, "coarse")
+        say(f"coarse {i + 1}/{n_coarse}: order {order}, best so far {search.best_text()}")
+    if search.best is None:
+        raise LqgDesignError(
+            "no candidate model could be identified and controlled: pol is too short for the "
+            f"orders {list(coarse_orders)} or unsuitable; last error: {search.last_error}")
+
+    if fine:
+        best_order, best_fudge = search.best.order, search.best.fudge
+        local = np.asarray([f for f in coarse_fudges if abs(math.log10(f / best_fudge)) < 0.6])
+        for order in _between(coarse_orders, best_order):
+            search.evaluate(order, local, "fine")
+            say(f"fine: order {order}, best so far {search.best_text()}")
+        search.brent(search.best.order)
+        say(f"fudge search: best {search.best_text()}")
+
+    if refine:
+        search.refine_best(delay)
+        say(f"refinement: best {search.best_text()}")
+
+    b = search.best
+    say(f"done in {time.perf_counter() - t_start:.1f} s")
+    table = np.array(search.rows, dtype=CANDIDATE_DTYPE)
+    table.setflags(write=False)
+    for arr in (nv, b.noise_used, b.variance):
+        arr.setflags(write=False)
+    return Design(b.controller, b.model_d, b.model_p, b.order, b.fudge, nv, b.noise_used,
+                  b.variance, loop, table, method, b.refined, time.perf_counter() - t_start)
+
+
+# ---------------------------------------------------------------------- search
+@dataclass(frozen=True, eq=False)
+class _Candidate:
+    order: int
+    fudge: float
+    score: float
+    variance: np.ndarray
+    controller: control.StateSpace
+    model_d: DisturbanceModel
+    model_p: DisturbanceModel
+    noise_used: np.ndarray
+    refined: bool
+
+
+class _Search:
+    """Bookkeeping of the candidates: fitted models per order, scores, the best."""
+
+    def __init__(self, train, fs, loop, nv, psd, method, say):
+        self.train, self.fs, self.loop, self.nv, self.psd = train, fs, loop, nv, psd
+        self.method, self.say = method, say
+        self.models = {}          # order -> (model_p, model_d, noise_used, fit_time) or None
+        self.rows = []
+        self.best = None
+        self.last_error = None
+
+    def best_text(self) -> str:
+        b = self.best
+        return "none" if b is None else f"order {b.order} fudge {b.fudge:.3g} score {b.score:.5g}"
+
+    def fit(self, order):
+        if order in self.models:
+            return self.models[order]
+        from ..identify import ar, subspace
+        from ..identify.denoise import remove_noise
+        t0 = time.perf_counter()
+        try:
+            with warnings.catch_warnings():
+                # stability corrections at high orders are expected in a search; the
+                # held-out score judges the corrected model
+                warnings.simplefilter("ignore")
+                fit = subspace if self.method == "subspace" else ar
+                model_p = fit(self.train, order, self.fs)
+                info = remove_noise(model_p, self.nv, return_info=True)
+            entry = (model_p, info.model, np.array(info.noise_var), time.perf_counter() - t0)
+        except (LqgDesignError, np.linalg.LinAlgError) as exc:
+            self.last_error = str(exc)
+            entry = None
+        self.models[order] = entry
+        return entry
+
+    def score(self, order, fudge, stage, entry=None, refined=False) -> float:
+        entry = entry or self.fit(order)
+        if entry is None:
+            self.rows.append((order, 0, fudge, np.inf, np.nan, stage, np.nan))
+            return np.inf
+        model_p, model_d, used, fit_time = entry
+        try:
+            ctrl = lqg(model_d, self.loop, used, fudge)
+            var = residual_variance(ctrl, self.psd, self.loop, self.nv)
+        except (RiccatiError, LqgDesignError, np.linalg.LinAlgError) as exc:
+            self.last_error = str(exc)
+            var, ctrl = np.full(self.nv.size, np.inf), None
+        s = float(np.sum(var))
+        if not np.isfinite(s):
+            s = np.inf
+        self.rows.append((order, model_d.order, fudge, s, fit_time, stage,
+                          float(np.min(used / self.nv))))
+        if np.isfinite(s) and (self.best is None or s < self.best.score):
+            self.best = _Candidate(order, float(fudge), s, var, ctrl, model_d, model_p,
+                                   used, refined)
+        return s
+
+    def evaluate(self, order, fudges, stage):
+        if self.fit(order) is None:
+            self.rows.append((order, 0, np.nan, np.inf, np.nan, stage, np.nan))
+            return
+        for f in fudges:
+            self.score(order, float(f), stage)
+
+    def brent(self, order, entry=None, refined=False, stage="brent"):
+        """Bounded Brent search of log10(fudge) within half a decade of the best fudge."""
+        c = math.log10(self.best.fudge)
+        res = so.minimize_scalar(
+            lambda lf: self.score(order, 10.0**lf, stage, entry, refined),
+            bounds=(c - 0.5, c + 0.5), method="bounded",
+            options={"xatol": FUDGE_XTOL, "maxiter": 20})
+        return res
+
+    def refine_best(self, delay):
+        from ..identify.denoise import remove_noise
+        from ..identify.refine import refine
+        b = self.best
+        t0 = time.perf_counter()
+        model_p = refine(b.model_p, self.train, steps=delay)
+        if model_p is b.model_p:
+            self.say("refinement did not lower the validation prediction error; kept the model")
+            return
+        info = remove_noise(model_p, self.nv, return_info=True)
+        entry = (model_p, info.model, np.array(info.noise_var), time.perf_counter() - t0)
+        for f in (b.fudge / 3, b.fudge, b.fudge * 3):
+            self.score(b.order, f, "refined", entry, True)
+        if self.best.refined:
+            self.brent(b.order, entry, True, "refined")
+
+
+def _between(grid, best):
+    """Orders strictly between ``best``'s neighbours in ``grid`` (geometric midpoints)."""
+    grid = sorted(set(int(g) for g in grid))
+    i = grid.index(best)
+    out = []
+    for j in (i - 1, i + 1):
+        if 0 <= j < len(grid):
+            lo, hi = sorted((grid[j], best))
+            mids = {int(round(math.sqrt(lo * hi))),
+                    int(round(lo + (hi - lo) / 4)), int(round(hi - (hi - lo) / 4))}
+            out += [o for o in sorted(mids) if lo < o < hi]
+    return sorted(set(out))
+
+
+# ---------------------------------------------------------------------- inputs
+def _input(pol, fs, delay):
+    """The POL array (2-D, mean removed), fs and delay, from an array or a Telemetry."""
+    if hasattr(pol, "pol") and callable(pol.pol) and hasattr(pol, "fs") and hasattr(pol, "delay"):
+        t_fs, t_delay = v.positive("telemetry.fs", pol.fs), v.integer(
+            "telemetry.delay", pol.delay, minimum=1)
+        if fs is not None and abs(v.positive("fs", fs) - t_fs) > 1e-9 * t_fs:
+            raise LqgDesignError(f"fs ({fs}) must match the telemetry's fs ({t_fs:g} Hz)")
+        if delay is not None and v.integer("delay", delay, minimum=1) != t_delay:
+            raise LqgDesignError(f"delay ({delay}) must match the telemetry's delay ({t_delay})")
+        fs, delay, pol = t_fs, t_delay, pol.pol()
+    if fs is None:
+        raise LqgDesignError("fs must be given (the frame rate in Hz, > 0) for an array pol")
+    fs = v.positive("fs", fs)
+    delay = v.integer("delay", 2 if delay is None else delay, minimum=1)
+    data = v.series("pol", pol, min_length=MIN_STEPS)
+    data = data - data.mean(axis=0)
+    if np.any(np.std(data, axis=0) <= 1e-12 * (np.max(np.abs(data), axis=0) + 1e-300)):
+        raise LqgDesignError("pol must not be constant on any mode")
+    return data, fs, delay
+
+
+def _orders(orders, m, method):
+    if orders is None:
+        if method == "subspace" and m > 1:
+            # joint model of m modes: the same grid in states per mode
+            return tuple(sorted({o * m for o in COARSE_ORDERS}))
+        return COARSE_ORDERS
+    arr = np.atleast_1d(np.asarray(orders, dtype=object))
+    if arr.ndim != 1 or arr.size == 0:
+        raise LqgDesignError(
+            f"orders must be a non-empty sequence of integers >= 1, got {orders!r}")
+    return tuple(sorted({v.integer("orders", o, minimum=1) for o in arr}))
+
+
+def _fudges(fudges):
+    if fudges is None:
+        return COARSE_FUDGES
+    arr = np.atleast_1d(np.asarray(fudges, dtype=object))
+    if arr.ndim != 1 or arr.size == 0:
+        raise LqgDesignError(f"fudges must be a non-empty sequence of numbers > 0, got {fudges!r}")
+    return tuple(sorted({v.positive("fudges", f) for f in arr}))
+
+
+def _progress(progress):
+    if progress is None or progress is False:
+        return lambda msg: None
+    if progress is True:
+        return lambda msg: print(f"[lqgdesign.design] {msg}", flush=True)
+    if callable(progress):
+        return progress
+    raise LqgDesignError(f"progress must be None, a bool or a callable, got {progress!r}")
+
+
+def _held_out_psd(held, fs, nv) -> Psd:
+    """Disturbance PSD of the held-out record: Welch PSD minus the white floor, clipped at 0."""
+    from ..telemetry.spectra import welch_psd
+    n = held.shape[0]
+    nperseg = 2 ** int(math.floor(math.log2(n / 2)))
+    raw = welch_psd(held, fs, nperseg=nperseg)
+    values = np.clip(raw.values - 2.0 * nv[None, :] / fs, 0.0, None)
+    return Psd(raw.freqs, values, fs)

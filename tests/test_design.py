@@ -1,0 +1,251 @@
+"""Tests of lqgdesign.tune.design (one-call automatic LQG design)."""
+
+import numpy as np
+import pytest
+
+import lqgdesign as lq
+from lqgdesign.errors import LqgDesignError
+from lqgdesign.tune import CANDIDATE_DTYPE, Design, design
+
+FS = 500.0
+N = 15_000
+NOISE = 0.5
+# a reduced search keeps the test run short; benchmarks/bench_design.py runs the default
+ORDERS = (8, 16, 24, 32, 48)
+FUDGES = (0.3, 1.0, 3.0, 10.0, 100.0)
+
+# Three cases with different frequencies. The vibrations' half-power bandwidths
+# 2 zeta f are <= 0.2 Hz: with 10 500 training samples (21 s) the frequency
+# estimates of such peaks scatter by a few hundredths of a Hz (measured 0.01-0.04 Hz),
+# so 0.05 Hz is a fair check; peaks 3-4 times wider scatter by up to 0.1 Hz.
+CASES = {
+    "plateau-20-55-140": ("plateau",
+                          [(20.0, 0.005, 3.0), (55.0, 0.0018, 2.0), (140.0, 0.0007, 1.5)]),
+    "plateau-12-43-97": ("plateau", [(12.0, 0.005, 3.0), (43.0, 0.002, 2.0), (97.0, 0.001, 1.5)]),
+    "ar1-27-71-183": ("ar1", [(27.0, 0.0035, 3.0), (71.0, 0.0014, 2.0), (183.0, 0.0005, 1.5)]),
+}
+
+
+def true_model(kind, vibs):
+    if kind == "plateau":
+        model = lq.DisturbanceModel.vibration(0.5, 0.8, 10.0, FS)
+    else:
+        model = lq.DisturbanceModel.ar([0.995], 0.5, FS)      # ~7 rms, corner ~0.4 Hz
+    for f, zeta, rms in vibs:
+        model = model + lq.DisturbanceModel.vibration(f, zeta, rms, FS)
+    return model
+
+
+def pol_record(model, seed, n=N):
+    gen = np.random.default_rng(seed)
+    return model.simulate(n, seed=gen)[:, 0] + np.sqrt(NOISE) * gen.standard_normal(n)
+
+
+@pytest.fixture(scope="module")
+def designs():
+    out = {}
+    for i, (name, (kind, vibs)) in enumerate(CASES.items()):
+        true = true_model(kind, vibs)
+        pol = pol_record(true, 40 + i)
+        out[name] = (true, vibs, design(pol, fs=FS, orders=ORDERS, fudges=FUDGES))
+    return out
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_design_near_minimum_variance(designs, name):
+    true, _, d = designs[name]
+    loop = lq.Loop(FS, 2)
+    got = lq.residual_variance(d.controller, true, loop, NOISE)[0]
+    bound = lq.minimum_variance(true, loop, NOISE)[0]
+    # the task's requirement: within 10 % of the bound with the noise estimated
+    # (measured ratios are about 1.01, see the final report / benchmark)
+    assert got / bound < 1.10, (got / bound, d.order, d.fudge)
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_design_finds_vibration_frequencies(designs, name):
+    _, vibs, d = designs[name]
+    ang = np.abs(np.angle(np.linalg.eigvals(d.model.A))) * FS / (2 * np.pi)
+    for f, _, _ in vibs:
+        assert np.min(np.abs(ang - f)) < 0.05, (f, np.sort(ang))
+
+
+def test_design_fields_are_consistent(designs):
+    true, _, d = designs["plateau-20-55-140"]
+    assert isinstance(d, Design)
+    assert d.candidates.dtype == CANDIDATE_DTYPE
+    scores = d.candidates["score"]
+    # the chosen candidate is the best of the table, and its score is its variance
+    assert np.sum(d.predicted_variance) == pytest.approx(np.min(scores), rel=1e-12)
+    best = d.candidates[np.argmin(scores)]
+    assert best["order"] == d.order and best["fudge"] == pytest.approx(d.fudge, rel=1e-12)
+    assert d.model.order == best["states"] and d.order == d.model.order   # subspace: states
+    # the controller is the LQG of the model with the reported fudge and filter noise
+    ref = lq.lqg(d.model, d.loop, d.filter_noise_var, d.fudge)
+    np.testing.assert_allclose(lq.residual_variance(d.controller, true, d.loop, NOISE),
+                               lq.residual_variance(ref, true, d.loop, NOISE), rtol=1e-10)
+    # the estimated noise variance is close to the truth (the estimator's own tests
+    # bound it; 10 % is loose for 15 000 samples)
+    assert d.noise_var[0] == pytest.approx(NOISE, rel=0.1)
+    assert np.all(d.filter_noise_var <= d.noise_var)
+    assert d.loop == lq.Loop(FS, 2)
+    # every coarse (order, fudge) pair was scored, the fine stages added more
+    coarse = d.candidates[d.candidates["stage"] == "coarse"]
+    assert {(int(o), float(f)) for o, f in zip(coarse["order"], coarse["fudge"], strict=True)} \
+        == {(o, f) for o in ORDERS for f in FUDGES}
+    assert np.any(d.candidates["stage"] == "brent")
+    text = d.summary()
+    assert f"order {d.order}" in text and f"{d.fudge:.4g}" in text
+
+
+def test_predicted_variance_is_the_held_out_score():
+    # recompute the score independently: Welch PSD of the held-out 30 % with scipy,
+    # floor removed, integrated against |E|^2 of the closed loop
+    from scipy import signal
+    true = true_model(*CASES["plateau-12-43-97"])
+    pol = pol_record(true, 5, n=6000)
+    d = design(pol, fs=FS, noise_var=NOISE, orders=(12, 16), fudges=(1.0, 3.0), fine=False)
+    held = (pol - pol.mean())[-1800:]
+    f, S = signal.welch(held, fs=FS, window="hann", nperseg=512, noverlap=256)
+    S[0] *= 2
+    S[-1] *= 2
+    psd = lq.Psd(f, np.clip(S - 2 * NOISE / FS, 0, None), FS)
+    expect = lq.residual_variance(d.controller, psd, d.loop, NOISE)
+    # the same estimator computed twice: agreement to rounding
+    np.testing.assert_allclose(d.predicted_variance, expect, rtol=1e-10)
+
+
+def test_design_from_telemetry():
+    from lqgdesign.telemetry import Telemetry
+    true = true_model(*CASES["plateau-20-55-140"])
+    loop = lq.Loop(FS, 2)
+    dist = true.simulate(8000, seed=3)
+    res = lq.simulate(lq.integrator(0.4, fs=FS), dist, loop, noise_var=NOISE, seed=4)
+    tel = Telemetry.from_simulation(res, loop)
+    d = design(tel, orders=(16, 24, 32), fudges=FUDGES, fine=False)
+    assert d.loop == loop
+    got = lq.residual_variance(d.controller, true, loop, NOISE)[0]
+    bound = lq.minimum_variance(true, loop, NOISE)[0]
+    # a shorter record (8000 samples) and a small search: 20 % is the check here
+    assert got / bound < 1.2
+
+
+def test_refine_option_never_scores_worse():
+    true = true_model(*CASES["plateau-20-55-140"])
+    pol = pol_record(true, 6, n=6000)
+    kw = dict(fs=FS, noise_var=NOISE, orders=(8, 12), fudges=(1.0, 3.0))
+    plain = design(pol, **kw)
+    refined = design(pol, refine=True, **kw)
+    assert np.sum(refined.predicted_variance) <= np.sum(plain.predicted_variance)
+    if refined.refined:
+        assert np.any(refined.candidates["stage"] == "refined")
+
+
+def test_progress_messages():
+    true = true_model(*CASES["plateau-20-55-140"])
+    msgs = []
+    design(pol_record(true, 7, n=4000), fs=FS, noise_var=NOISE, orders=(8, 12), fudges=(1.0,),
+           progress=msgs.append, fine=False)
+    assert len(msgs) >= 3 and any("coarse 2/2" in m for m in msgs)
+
+
+def test_ar_method():
+    true = true_model(*CASES["plateau-20-55-140"])
+    d = design(pol_record(true, 8, n=6000), fs=FS, noise_var=NOISE, method="ar",
+               orders=(20, 30), fudges=(1.0, 3.0), fine=False)
+    assert d.method == "ar" and d.order in (20, 30)
+    loop = lq.Loop(FS, 2)
+    ratio = (lq.residual_variance(d.controller, true, loop, NOISE)
+             / lq.minimum_variance(true, loop, NOISE))[0]
+    assert ratio < 1.5         # AR of order <= 30 on 4200 samples: a loose sanity bound
+
+
+# ------------------------------------------------------------------ bad input
+@pytest.fixture(scope="module")
+def pol():
+    return pol_record(true_model(*CASES["plateau-20-55-140"]), 9, n=3000)
+
+
+def test_rejects_too_short(pol):
+    with pytest.raises(LqgDesignError, match="pol"):
+        design(pol[:500], fs=FS)
+
+
+def test_rejects_nan(pol):
+    bad = pol.copy()
+    bad[100] = np.nan
+    with pytest.raises(LqgDesignError, match="pol"):
+        design(bad, fs=FS)
+
+
+def test_rejects_constant():
+    with pytest.raises(LqgDesignError, match="constant"):
+        design(np.full(3000, 2.5), fs=FS)
+
+
+@pytest.mark.parametrize("orders", [(0, 8), (-3,), (2.5,), ()])
+def test_rejects_bad_orders(pol, orders):
+    with pytest.raises(LqgDesignError, match="orders"):
+        design(pol, fs=FS, orders=orders)
+
+
+@pytest.mark.parametrize("fs", [0.0, -500.0, np.nan])
+def test_rejects_bad_fs(pol, fs):
+    with pytest.raises(LqgDesignError, match="fs"):
+        design(pol, fs=fs)
+
+
+def test_rejects_missing_fs(pol):
+    with pytest.raises(LqgDesignError, match="fs"):
+        design(pol)
+
+
+@pytest.mark.parametrize("nv", [0.0, -1.0, np.inf])
+def test_rejects_bad_noise_var(pol, nv):
+    with pytest.raises(LqgDesignError, match="noise_var"):
+        design(pol, fs=FS, noise_var=nv)
+
+
+@pytest.mark.parametrize("fudges", [(0.0, 1.0), (-2.0,), ()])
+def test_rejects_bad_fudges(pol, fudges):
+    with pytest.raises(LqgDesignError, match="fudges"):
+        design(pol, fs=FS, fudges=fudges)
+
+
+def test_rejects_bad_delay(pol):
+    with pytest.raises(LqgDesignError, match="delay"):
+        design(pol, fs=FS, delay=0)
+
+
+def test_rejects_unknown_method(pol):
+    with pytest.raises(LqgDesignError, match="method"):
+        design(pol, fs=FS, method="n4sid")
+
+
+@pytest.mark.parametrize("frac", [0.0, 0.05, 0.95, 1.5])
+def test_rejects_bad_validation_fraction(pol, frac):
+    with pytest.raises(LqgDesignError, match="validation_fraction"):
+        design(pol, fs=FS, validation_fraction=frac)
+
+
+def test_rejects_bad_progress(pol):
+    with pytest.raises(LqgDesignError, match="progress"):
+        design(pol, fs=FS, progress="yes")
+
+
+def test_rejects_bad_seed(pol):
+    with pytest.raises(LqgDesignError, match="seed"):
+        design(pol, fs=FS, seed=-1)
+
+
+def test_rejects_telemetry_rate_mismatch():
+    from lqgdesign.telemetry import Telemetry
+    y = np.random.default_rng(0).standard_normal(3000)
+    tel = Telemetry(y, np.zeros(3000), fs=FS, delay=2)
+    with pytest.raises(LqgDesignError, match="fs"):
+        design(tel, fs=1000.0)
+
+
+def test_rejects_orders_too_large_for_data(pol):
+    with pytest.raises(LqgDesignError, match="too short"):
+        design(pol, fs=FS, noise_var=NOISE, orders=(400,), fudges=(1.0,))
