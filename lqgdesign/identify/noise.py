@@ -14,19 +14,28 @@ Electroacoust. 15 (1967) 70; P. Stoica and R. Moses, *Spectral Analysis of
 Signals*, 2005, ch. 2). The median, not the mean, makes a few bins taken by
 vibration peaks (e.g. 200 Hz at fs = 500 Hz) harmless.
 
-The band: with ``fmin`` given, ``[fmin, fs/2)``. Without it, the range
-``[fs/8, fs/2)`` is cut into four equal bands and the smallest band median is
-kept: disturbance power adds to the floor, never removes from it, so the
-lowest band is the one least contaminated by a disturbance tail that has not
-fully fallen below the floor at fs/8. The estimate is biased upwards when the
-disturbance stays above the noise over the whole upper half of the band
-(bright guide star, very fast turbulence); pass a larger ``fmin`` then.
+The band: with ``fmin`` given, the median is over ``[fmin, fs/2)`` and ``b`` is
+the median bias above. Without it, the bins of ``[fs/8, fs/2)`` are cut into
+(up to) six equal bands of an odd number of bins and the smallest band median
+is kept: disturbance power adds to the floor, never removes from it, so the
+lowest band is the one least lifted by the disturbance (the tail of the
+low-frequency part, the broad skirts of strong vibrations). The minimum of
+medians is biased low; ``b`` is then the median of ``min_bands median_bins
+chi2_nu / nu`` for independent bins, from the order-statistic distribution
+``P(median <= x) = sum_{k > n_b / 2} C(n_b, k) F(x)^k (1 - F(x))^{n_b - k}``
+(``F`` the chi-square CDF), so white noise is estimated without bias. The
+estimate is still biased upwards where the disturbance stays above the noise
+over all of ``[fs/8, fs/2)`` (bright guide star, many vibrations): on the
+benchmark's 40-state tip-tilt model with nine vibrations per axis it is 1.3 to
+1.7 times the true floor. Six bands trade that bias against the scatter of a
+minimum over many small bands (measured on white noise, 15 000 samples at
+500 Hz: mean 0.98, sd 2.5 % with six bands; mean 0.97, sd 3.6 % with twelve).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy import signal, stats
+from scipy import optimize, signal, stats
 
 from .. import _validate as v
 from ..errors import LqgDesignError
@@ -36,8 +45,11 @@ from .diagnostics import _centred
 MIN_STEPS = 256
 #: Welch segment length (samples), or n_steps // 8 when shorter
 SEGMENT = 256
-#: fewest PSD bins a band may hold
+#: fewest PSD bins a band may hold (with fmin), and per band (without)
 MIN_BINS = 8
+BINS_PER_BAND = 5
+#: most bands of [fs/8, fs/2) searched for the floor
+MAX_BANDS = 6
 
 
 def noise_variance(pol, fs, fmin=None) -> np.ndarray:
@@ -60,19 +72,32 @@ def noise_variance(pol, fs, fmin=None) -> np.ndarray:
                         detrend="constant", axis=0)
     n_seg = 1 + (n - nperseg) // (nperseg - nperseg // 2)
     nu = 2 * n_seg
-    bias = stats.chi2.median(nu) / nu
     keep = f < fs / 2 * (1 - 1e-12)           # the Nyquist bin is not doubled: leave it out
-    if fmin is None:
-        edges = np.linspace(fs / 8, fs / 2, 5)
-        bands = [(f >= lo) & (f < hi) & keep for lo, hi in zip(edges[:-1], edges[1:], strict=True)]
-    else:
+    if fmin is not None:
         fmin = v.positive("fmin", fmin)
         if fmin >= fs / 2:
             raise LqgDesignError(f"fmin must be in (0, fs/2) = (0, {fs / 2:g}) Hz, got {fmin:g}")
-        bands = [(f >= fmin) & keep]
-    if min(int(b.sum()) for b in bands) < MIN_BINS:
-        raise LqgDesignError(
-            f"fmin must leave at least {MIN_BINS} PSD bins of width {fs / nperseg:g} Hz below "
-            f"fs/2 = {fs / 2:g} Hz, got fmin = {fmin}")
-    medians = np.array([np.median(S[b], axis=0) for b in bands])   # (n_bands, n_modes)
-    return np.min(medians, axis=0) / bias * fs / 2
+        band = (f >= fmin) & keep
+        if band.sum() < MIN_BINS:
+            raise LqgDesignError(
+                f"fmin must leave at least {MIN_BINS} PSD bins of width {fs / nperseg:g} Hz "
+                f"below fs/2 = {fs / 2:g} Hz, got fmin = {fmin:g}")
+        return np.median(S[band], axis=0) / (stats.chi2.median(nu) / nu) * fs / 2
+    idx = np.flatnonzero((f >= fs / 8) & keep)
+    n_bands = max(1, min(MAX_BANDS, idx.size // BINS_PER_BAND))
+    per = idx.size // n_bands
+    per -= 1 - per % 2                        # odd: the median is one order statistic
+    medians = np.array([np.median(S[idx[b * per:(b + 1) * per]], axis=0)
+                        for b in range(n_bands)])
+    return np.min(medians, axis=0) / _min_median_bias(nu, per, n_bands) * fs / 2
+
+
+def _min_median_bias(nu: int, n_bins: int, n_bands: int) -> float:
+    """Median of ``min`` over ``n_bands`` of the median of ``n_bins`` iid ``chi2_nu / nu``."""
+    k = n_bins // 2 + 1                       # the median is the k-th smallest (n_bins odd)
+
+    def cdf_min(x):
+        cdf_med = stats.binom.sf(k - 1, n_bins, stats.chi2.cdf(x * nu, nu))
+        return 1.0 - (1.0 - cdf_med) ** n_bands
+
+    return float(optimize.brentq(lambda x: cdf_min(x) - 0.5, 1e-3, 10.0))
