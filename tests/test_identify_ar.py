@@ -176,3 +176,8 @@ def test_nan():
 def test_constant_signal():
     with pytest.raises(LqgDesignError, match="constant"):
         ar(np.full((500, 2), 1.1), 2, FS)
+
+
+def test_wrong_shape():
+    with pytest.raises(LqgDesignError, match="shape"):
+        ar(np.zeros((100, 2, 2)), 2, FS)

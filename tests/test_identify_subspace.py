@@ -235,3 +235,5 @@ def test_nan_and_constant():
         subspace(np.ones(3000), 4, FS)
     with pytest.raises(LqgDesignError, match="horizon"):
         subspace_singular_values(np.ones(3000), FS, 0)
+    with pytest.raises(LqgDesignError, match="shape"):
+        subspace(np.zeros((3000, 2, 1)), 4, FS)
