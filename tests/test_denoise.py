@@ -99,3 +99,18 @@ def test_rejects_model_without_white_part():
     noiseless = lq.DisturbanceModel([[0.5]], [[1.0]], [[1.0]], [[0.0]], FS)
     with pytest.raises(LqgDesignError, match="D D"):
         remove_noise(noiseless, 0.1)
+
+
+def test_innovation_of_shortcut_matches_riccati():
+    from lqgdesign.identify.denoise import innovation_of
+    true = disturbance()
+    form = true.innovation_form(0.5)
+    mp = lq.DisturbanceModel.from_innovation(form)
+    short = innovation_of(mp)           # K = B D^{-1}, no Riccati equation
+    ricc = mp.innovation_form(0.0)      # the Riccati route
+    # both exact; the Riccati solution P = 0 is found to ~1e-12 relative
+    np.testing.assert_allclose(short.K, ricc.K, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(short.innovation_cov, ricc.innovation_cov, rtol=1e-10)
+    np.testing.assert_allclose(short.K, form.K, rtol=1e-12)
+    # a model that is not in innovation form (D is 1 x 4) goes through the Riccati route
+    np.testing.assert_allclose(innovation_of(true).K, true.innovation_form(0.0).K, rtol=1e-12)

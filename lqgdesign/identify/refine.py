@@ -59,8 +59,9 @@ from scipy.signal import lfilter
 from .. import _validate as v
 from .._linalg import spectral_radius
 from .._linsim import lsim
-from ..errors import LqgDesignError, RiccatiError
+from ..errors import LqgDesignError
 from ..models import DisturbanceModel, InnovationForm
+from .denoise import innovation_of
 
 #: pole radius bound 1 - EPS of the refined A
 EPS = 1e-6
@@ -110,9 +111,9 @@ def refine(model: DisturbanceModel, pol, steps: int = 1, max_iter: int = 200,
     ----------
     model : DisturbanceModel of the POL measurement ``p`` (as returned by
         ``identify.ar`` or ``identify.subspace``; any model with ``D D^T``
-        positive definite is accepted: its innovation form ``(A, C, K)`` is
-        computed with ``model.innovation_form(0)``, which for a model built by
-        ``DisturbanceModel.from_innovation`` gives back ``K = B D^{-1}``).
+        positive definite is accepted: a model built by
+        ``DisturbanceModel.from_innovation`` is taken as ``(A, C, K = B D^{-1})``,
+        any other is brought to innovation form by ``model.innovation_form(0)``).
         Its ``fs`` is the rate of ``pol``.
     pol : (n_steps,) or (n_steps, n_modes) POL measurement, mean removed.
     steps : int >= 1, prediction horizon of the cost (the loop delay for LQG).
@@ -147,10 +148,7 @@ def refine(model: DisturbanceModel, pol, steps: int = 1, max_iter: int = 200,
     scale = np.std(train, axis=0)
     if np.any(scale <= 0):
         raise LqgDesignError("pol must not be constant on any mode")
-    try:
-        form = model.innovation_form(0.0)
-    except RiccatiError as exc:
-        raise LqgDesignError(f"model has no innovation form: {exc}") from exc
+    form = innovation_of(model)
 
     # work on p / std(p): C -> C / s, K -> K s (the cost weights are 1 / var(p))
     A, C, K = form.A, form.C / scale[:, None], form.K * scale[None, :]
@@ -205,7 +203,7 @@ def prediction_cost(model: DisturbanceModel, pol, steps: int = 1, burn: int = 0)
     scale = np.std(data, axis=0)
     if np.any(scale <= 0):
         raise LqgDesignError("pol must not be constant on any mode")
-    form = model.innovation_form(0.0)
+    form = innovation_of(model)
     return _cost(form.A, form.C / scale[:, None], form.K * scale[None, :], data / scale, steps,
                  burn)
 

@@ -19,7 +19,9 @@ Pipeline
        integration of the disturbance part, exact noise part). The score of a
        candidate is the sum of that variance over the modes.
     4. Coarse to fine: a geometric set of orders (2 to 64 states, more for
-       several modes) times half-decade fudges from 0.1 to 1e4; then the orders
+       several modes; with the default set the scan stops after ``PATIENCE``
+       orders in a row that did not improve) times half-decade fudges from 0.1
+       to 1e4; then the orders
        between the best one's neighbours, and a bounded Brent search of
        ``log10(fudge)`` around the best fudge. With ``refine=True`` the best
        model is refined by :func:`lqgdesign.identify.refine.refine` (prediction
@@ -58,6 +60,9 @@ VALIDATION_FRACTION = 0.3
 MIN_STEPS = 1024
 #: shortest held-out and training parts (samples)
 MIN_PART = 256
+#: with the default orders, the coarse scan stops after this many orders in a row
+#: (each 1.3 to 2 times the previous) that do not improve the best score
+PATIENCE = 3
 #: Brent tolerance on log10(fudge) in the fine search
 FUDGE_XTOL = 0.02
 
@@ -203,9 +208,17 @@ def design(pol, fs=None, delay=None, noise_var=None, orders=None, fudges=None,
 
     search = _Search(train, fs, loop, nv, psd, method, say)
     n_coarse = len(coarse_orders)
+    worse = 0
     for i, order in enumerate(coarse_orders):
+        before = search.best
         search.evaluate(order, coarse_fudges, "coarse")
         say(f"coarse {i + 1}/{n_coarse}: order {order}, best so far {search.best_text()}")
+        # default grid: stop climbing once PATIENCE orders in a row did not improve
+        worse = worse + 1 if (before is not None and search.best is before) else 0
+        if orders is None and worse >= PATIENCE and i + 1 < n_coarse:
+            say(f"coarse: {PATIENCE} larger orders did not improve; skipping "
+                f"{list(coarse_orders[i + 1:])}")
+            break
     if search.best is None:
         raise LqgDesignError(
             "no candidate model could be identified and controlled: pol is too short for the "
