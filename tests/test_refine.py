@@ -276,3 +276,33 @@ def test_rejects_non_model(setup):
     _, p = setup
     with pytest.raises(LqgDesignError, match="model"):
         refine(np.eye(3), p)
+
+
+# ------------------------------------------------------------------ with identify
+@pytest.mark.filterwarnings("ignore::UserWarning")   # subspace's stability correction
+@pytest.mark.parametrize("steps", [1, 2])
+def test_cost_agrees_with_identify_prediction_error(steps):
+    from lqgdesign.identify import ar, prediction_error, subspace
+    from lqgdesign.identify.diagnostics import burn_in, predictor_form
+    true = disturbance()
+    p = pol_data(true, 4000, 21)
+    y = p - p.mean(axis=0)
+    for model in (ar(y, 12, FS), subspace(y, 10, FS)):
+        burn = burn_in(predictor_form(model), y.shape[0] - steps + 1)
+        mine = R.prediction_cost(model, y, steps=steps, burn=burn) * np.var(y)
+        # two implementations of the same average: equal to rounding
+        assert mine == pytest.approx(prediction_error(model, y, steps=steps)[0], rel=1e-9)
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+@pytest.mark.parametrize("method", ["ar", "subspace"])
+def test_refine_identified_models(method):
+    from lqgdesign.identify import ar, subspace
+    true = disturbance()
+    p = pol_data(true, 8000, 22)
+    y = p - p.mean(axis=0)
+    start = ar(y[:6000], 8, FS) if method == "ar" else subspace(y[:6000], 8, FS)
+    res = refine(start, y, steps=2, max_iter=100, return_info=True)
+    assert res.final_error <= res.start_error
+    assert res.accepted         # order 8 under-fits 8 states + noise: PEM helps
+    assert np.max(np.abs(np.linalg.eigvals(res.model.A))) < 1
