@@ -10,9 +10,13 @@ scaled by ``sinc^2(f0 / fs)``, which the requested rms already fixes).
 
 MICADO default (the design note: peaks at 20, 60 and 200 Hz, about 42 mas rms in
 total): each axis carries 42 mas rms in total, split in equal variances,
-``42 / sqrt(3) = 24.2`` mas rms per peak and per axis, with damping 0.01
-(quality factor 50; half-power full width ``2 zeta f0`` = 0.4, 1.2 and 4 Hz).
-These are this toolbox's assumptions, not measured ELT values.
+``42 / sqrt(3) = 24.2`` mas rms per peak and per axis, with damping 0.001
+(quality factor 500; half-power full width ``2 zeta f0`` = 0.04, 0.12 and 0.4 Hz:
+narrow lines, within the "damping 0.005 or less" regime the identification is
+specified for). These are this toolbox's assumptions, not measured ELT values.
+The part of a resonance no controller can predict grows like ``sqrt(damping)``:
+with damping 0.01 the minimum-variance bound of these three peaks at 500 Hz and
+delay 2 is 12 mas, with 0.001 it is 3.9 mas.
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ from ..models import DisturbanceModel
 #: MICADO defaults (see module docstring).
 MICADO_FREQS = (20.0, 60.0, 200.0)
 MICADO_TOTAL_RMS = 42.0
-MICADO_DAMPING = 0.01
+MICADO_DAMPING = 0.001
 
 
 @dataclass(frozen=True)
