@@ -141,6 +141,20 @@ def test_refine_option_never_scores_worse():
         assert np.any(refined.candidates["stage"] == "refined")
 
 
+def test_two_modes_joint_design():
+    true = lq.DisturbanceModel.stack([true_model(*CASES["plateau-20-55-140"]),
+                                      true_model(*CASES["plateau-12-43-97"])])
+    gen = np.random.default_rng(12)
+    pol = true.simulate(N, seed=gen) + np.sqrt(NOISE) * gen.standard_normal((N, 2))
+    d = design(pol, fs=FS, orders=(16, 32, 48), fudges=FUDGES)
+    assert d.noise_var.shape == (2,) and d.predicted_variance.shape == (2,)
+    loop = lq.Loop(FS, 2)
+    ratio = (lq.residual_variance(d.controller, true, loop, NOISE)
+             / lq.minimum_variance(true, loop, NOISE))
+    # joint model of both modes (measured ratios about 1.02 and 1.01)
+    assert np.all(ratio < 1.10), ratio
+
+
 def test_progress_messages():
     true = true_model(*CASES["plateau-20-55-140"])
     msgs = []

@@ -62,7 +62,7 @@ MIN_STEPS = 1024
 MIN_PART = 256
 #: with the default orders, the coarse scan stops after this many orders in a row
 #: (each 1.3 to 2 times the previous) that do not improve the best score
-PATIENCE = 3
+PATIENCE = 2
 #: Brent tolerance on log10(fudge) in the fine search
 FUDGE_XTOL = 0.02
 
