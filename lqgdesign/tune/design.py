@@ -340,7 +340,11 @@ class _Search:
         from ..identify.refine import refine
         b = self.best
         t0 = time.perf_counter()
-        model_p = refine(b.model_p, self.train, steps=delay)
+        try:
+            model_p = refine(b.model_p, self.train, steps=delay)
+        except LqgDesignError as exc:
+            self.say(f"refinement not possible ({exc}); kept the model")
+            return
         if model_p is b.model_p:
             self.say("refinement did not lower the validation prediction error; kept the model")
             return
