@@ -28,8 +28,9 @@ FS = 500.0
 N = 15_000
 NOISE = 0.5
 # (name, low-frequency part, vibrations (freq Hz, damping, rms)); "wide" peaks have
-# half-power bandwidths 2 zeta f of 0.2 to 0.8 Hz, "narrow" ones (the cases of
-# tests/test_design.py) at most 0.2 Hz
+# half-power bandwidths 2 zeta f of 0.2 to 0.8 Hz, "narrow" ones at most 0.2 Hz and
+# "sharp" ones about 0.04 Hz (the narrow and sharp sets are those of tests/test_design.py,
+# with other seeds). Frequency estimates scatter by about sqrt(B / (4 pi T)), T = 21 s.
 CASES = [
     ("wide 20/60/150", "plateau", [(20.0, 0.005, 3.0), (60.0, 0.003, 2.0), (150.0, 0.002, 1.0)]),
     ("wide 13/47/110", "plateau", [(13.0, 0.005, 3.0), (47.0, 0.003, 2.0), (110.0, 0.002, 1.0)]),
@@ -40,6 +41,12 @@ CASES = [
     ("narrow 12/43/97", "plateau", [(12.0, 0.005, 3.0), (43.0, 0.002, 2.0), (97.0, 0.001, 1.5)]),
     ("narrow 27/71/183 ar1", "ar1",
      [(27.0, 0.0035, 3.0), (71.0, 0.0014, 2.0), (183.0, 0.0005, 1.5)]),
+    ("sharp 20/55/140", "plateau",
+     [(20.0, 0.001, 3.0), (55.0, 0.00036, 2.0), (140.0, 0.00014, 1.5)]),
+    ("sharp 12/43/97", "plateau",
+     [(12.0, 0.0017, 3.0), (43.0, 0.00046, 2.0), (97.0, 0.0002, 1.5)]),
+    ("sharp 27/71/183 ar1", "ar1",
+     [(27.0, 0.00074, 3.0), (71.0, 0.00028, 2.0), (183.0, 0.00011, 1.5)]),
 ]
 
 
