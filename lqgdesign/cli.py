@@ -1,54 +1,48 @@
-"""Command line: ``lqgdesign demo``."""
+"""Command line: ``lqgdesign demo`` (the main job on the embedded MICADO scenario)."""
 
 from __future__ import annotations
 
 import argparse
 import sys
+import time
 
-import numpy as np
 
+def demo(args) -> int:
+    """The data-driven pipeline on the three MICADO cases; prints a table, writes a figure."""
+    from .report import micado_demo
 
-def demo(output: str) -> int:
-    """Integrator vs LQG vs bound on the embedded default example; writes a figure."""
-    from .analysis import minimum_variance, residual_variance
-    from .controllers import integrator, lqg
-    from .examples import tiptilt_example
-    from .report.loop_figures import rejection_and_psd_figure
-    from .tune.gain import best_integrator_gain
+    t0 = time.perf_counter()
 
-    model, loop, noise_var = tiptilt_example()
-    gain = best_integrator_gain(model, loop, noise_var)
-    ctrl_int = integrator(gain, fs=loop.fs)
-    ctrl_lqg = lqg(model, loop, noise_var)
-    rows = [
-        ("open loop (no correction)", float(np.sqrt(model.variance()[0]))),
-        (f"best integrator (gain {gain[0]:.3f})",
-         float(np.sqrt(residual_variance(ctrl_int, model, loop, noise_var)[0]))),
-        ("LQG on the true model", float(np.sqrt(residual_variance(ctrl_lqg, model, loop,
-                                                                  noise_var)[0]))),
-        ("minimum-variance bound", float(np.sqrt(minimum_variance(model, loop, noise_var)[0]))),
-    ]
-    print(f"lqgdesign demo: one mode at {loop.fs:g} Hz, delay {loop.delay} frames, "
-          f"noise variance {noise_var:g} mas^2")
-    print(f"{'controller':<34}{'residual rms [mas]':>20}")
-    for label, rms in rows:
-        print(f"{label:<34}{rms:>20.3f}")
-    fig = rejection_and_psd_figure({f"integrator g={gain[0]:.3f}": ctrl_int, "LQG": ctrl_lqg},
-                                   model, loop, noise_var)
-    fig.savefig(output, dpi=120)
-    print(f"figure written to {output}")
+    def progress(msg):
+        print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", flush=True)
+
+    results = micado_demo.run(magnitude=args.magnitude, duration=args.duration, seed=args.seed,
+                              full_search=args.full_search, progress=progress)
+    print(micado_demo.results_table(results, args.magnitude))
+    micado_demo.results_figure(results).savefig(args.output, dpi=110)
+    print(f"figure written to {args.output} ({time.perf_counter() - t0:.0f} s in all)")
     return 0
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="lqgdesign", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
-    p_demo = sub.add_parser("demo", help="integrator vs LQG vs bound on the default example")
-    p_demo.add_argument("--output", default="lqgdesign_demo.png", help="figure file to write")
+    p = sub.add_parser("demo", help="integrator vs designed LQG vs bound on the MICADO cases")
+    p.add_argument("--magnitude", type=float, default=13.25, help="guide-star magnitude")
+    p.add_argument("--duration", type=float, default=60.0,
+                   help="seconds of disturbance; the first half records the telemetry")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--full-search", action="store_true",
+                   help="run the fine stages of the order/fudge search (slower)")
+    p.add_argument("--output", default="lqgdesign_demo.png", help="figure file to write")
     args = parser.parse_args(argv)
-    if args.command == "demo":
-        return demo(args.output)
-    return 2  # pragma: no cover - argparse rejects unknown commands
+    from .errors import LqgDesignError
+
+    try:
+        return demo(args)
+    except LqgDesignError as exc:
+        print(f"lqgdesign: error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":  # pragma: no cover

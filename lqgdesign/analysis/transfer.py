@@ -117,13 +117,24 @@ def _freqs(freqs, fs):
     return f
 
 
-def residual_psd(controller, disturbance, loop: Loop, noise_var, freqs) -> np.ndarray:
-    """One-sided PSD of ``r`` at ``freqs``, shape (n_freqs, n_modes), units^2/Hz.
+def residual_psd(controller, disturbance, loop: Loop, noise_var, freqs=None) -> np.ndarray:
+    """One-sided PSD of ``r``, shape (n_freqs, n_modes), units^2/Hz.
 
     ``S_r,i = sum_j |E_ij|^2 S_d,j + sum_j |N_ij|^2 (2 noise_var_j / fs)``, with the
-    disturbance modes taken as independent and ``S_d`` the model's PSD.
+    disturbance modes taken as independent. ``disturbance`` is a DisturbanceModel
+    (evaluated at ``freqs``) or a Psd (on its own grid; ``freqs`` must be None).
     """
-    f = _freqs(freqs, loop.fs)
+    from ..models import Psd
+
+    if isinstance(disturbance, Psd):
+        if freqs is not None:
+            raise LqgDesignError("freqs must be None for a Psd (its own grid is used)")
+        f, Sd = disturbance.freqs, disturbance.values
+    else:
+        if freqs is None:
+            raise LqgDesignError("freqs (Hz, in [0, fs/2]) is required for a DisturbanceModel")
+        f = _freqs(freqs, loop.fs)
+        Sd = disturbance.psd(f)
     E = _closed_response(controller, loop, f, "d")
     N = _closed_response(controller, loop, f, "w")
     m = E.shape[1]
@@ -131,6 +142,5 @@ def residual_psd(controller, disturbance, loop: Loop, noise_var, freqs) -> np.nd
     if disturbance.n_modes != m:
         raise LqgDesignError(f"controller has {m} channel(s), the disturbance "
                              f"{disturbance.n_modes}")
-    Sd = disturbance.psd(f)
     return (np.einsum("fij,fj->fi", np.abs(E) ** 2, Sd)
             + np.einsum("fij,j->fi", np.abs(N) ** 2, 2.0 * nv / loop.fs))

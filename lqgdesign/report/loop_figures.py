@@ -15,20 +15,39 @@ def rejection_and_psd_figure(controllers: dict, disturbance, loop, noise_var,
     Parameters
     ----------
     controllers : mapping label -> controller StateSpace.
-    disturbance : single-mode DisturbanceModel.
+    disturbance : single-mode DisturbanceModel or Psd.
     loop, noise_var : as for :func:`lqgdesign.residual_variance`.
     """
-    f = frequency_grid(loop.fs, n_freqs, fmin=loop.fs / 2e4)
     fig = Figure(figsize=(10, 4.2), layout="constrained")
-    ax_e, ax_p = fig.subplots(1, 2)
-    ax_p.loglog(f, disturbance.psd(f)[:, 0], color="0.5", lw=1.2, label="open loop (disturbance)")
+    axes = fig.subplots(1, 2)
+    draw_rejection_and_psd(axes, controllers, disturbance, loop, noise_var, n_freqs)
+    return fig
+
+
+def draw_rejection_and_psd(axes, controllers: dict, disturbance, loop, noise_var,
+                           n_freqs: int = 4000) -> None:
+    """Draw the two panels of :func:`rejection_and_psd_figure` on ``axes`` (two Axes)."""
+    from ..models import Psd
+
+    ax_e, ax_p = axes
+    if isinstance(disturbance, Psd):
+        f, sd = disturbance.freqs[1:], disturbance.values[1:, 0]
+
+        def rpsd(ctrl):
+            return residual_psd(ctrl, disturbance, loop, noise_var)[1:, 0]
+    else:
+        f = frequency_grid(loop.fs, n_freqs, fmin=loop.fs / 2e4)
+        sd = disturbance.psd(f)[:, 0]
+
+        def rpsd(ctrl):
+            return residual_psd(ctrl, disturbance, loop, noise_var, f)[:, 0]
+    ax_p.loglog(f, sd, color="0.5", lw=1.2, label="open loop (disturbance)")
     for label, ctrl in controllers.items():
         ax_e.loglog(f, np.abs(rejection(ctrl, loop, f)), label=label)
-        ax_p.loglog(f, residual_psd(ctrl, disturbance, loop, noise_var, f)[:, 0], label=label)
+        ax_p.loglog(f, rpsd(ctrl), label=label)
     ax_e.axhline(1.0, color="k", lw=0.6, ls=":")
     ax_e.set(xlabel="frequency [Hz]", ylabel="|E(f)|", title="rejection transfer function")
     ax_p.set(xlabel="frequency [Hz]", ylabel="PSD [mas$^2$/Hz]", title="open-loop and residual PSD")
     for ax in (ax_e, ax_p):
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
-    return fig

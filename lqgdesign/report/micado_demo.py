@@ -1,0 +1,136 @@
+"""The main job: the data-driven pipeline on the MICADO scenario, case by case.
+
+For each disturbance case: a first closed loop with an integrator records
+telemetry; the POL is reconstructed from it; :func:`lqgdesign.tune.design`
+identifies a model per axis and tunes order and fudge factor on that POL alone;
+the designed LQG is then scored exactly against the scenario's true PSD, next to
+the best integrator (gain optimised on the same true PSD) and the
+minimum-variance bound, and validated in a fresh closed-loop run.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from ..analysis.variance import minimum_variance, residual_variance
+from ..controllers.integrator import integrator
+from ..models import Psd
+from ..scenarios import MICADO_CASES, micado
+from ..simulate import simulate
+from ..telemetry import Telemetry
+from ..tune.design import design
+from ..tune.gain import best_integrator_gain
+from .loop_figures import draw_rejection_and_psd
+
+#: gain of the integrator that runs the first closed loop (telemetry recording)
+FIRST_LOOP_GAIN = 0.3
+AXES = ("tip", "tilt")
+
+
+@dataclass(frozen=True)
+class AxisResult:
+    """Residual rms (mas) of one axis of one case."""
+
+    integrator_gain: float
+    integrator_rms: float
+    lqg_rms: float
+    bound_rms: float
+    simulated_rms: float
+    order: int
+    fudge: float
+    noise_var: float
+    estimated_noise_var: float
+
+
+@dataclass(frozen=True)
+class CaseResult:
+    case: str
+    axes: tuple[AxisResult, ...]
+    controllers: tuple       # (integrator, LQG) per axis, for the figures
+    psd: Psd
+
+
+def run_case(case: str, magnitude: float = 13.25, duration: float = 60.0, seed=1,
+             full_search: bool = False, progress=None) -> CaseResult:
+    """Run the pipeline on one MICADO case; the first half of the run records telemetry."""
+    sc = micado(case=case, magnitude=magnitude, duration=duration, seed=seed)
+    loop, nv, fs = sc.loop, sc.noise_var, sc.fs
+    half = sc.disturbance.shape[0] // 2
+    first = simulate(integrator(FIRST_LOOP_GAIN, fs=fs, n_modes=2), sc.disturbance[:half], loop,
+                     nv, seed=np.random.default_rng(seed).integers(2**31))
+    pol = Telemetry.from_simulation(first, loop).pol()
+    psd = sc.total_psd()
+    axes, ctrls = [], []
+    for i, name in enumerate(AXES):
+        if progress:
+            progress(f"{case}, {name}: designing from {pol.shape[0]} POL samples")
+        des = design(pol[:, i], fs=fs, delay=loop.delay, fine=full_search)
+        true_psd = Psd(psd.freqs, psd.values[:, i], fs)
+        gain = best_integrator_gain(true_psd, loop, nv[i])
+        integ = integrator(gain, fs=fs)
+        check = simulate(des.controller, sc.disturbance[half:, i], loop, nv[i],
+                         seed=np.random.default_rng(seed + 1 + i).integers(2**31))
+        burn = min(1000, check.residual.size // 4)  # the validation run starts from rest
+        axes.append(AxisResult(
+            integrator_gain=float(gain[0]),
+            integrator_rms=_rms(residual_variance(integ, true_psd, loop, nv[i])),
+            lqg_rms=_rms(residual_variance(des.controller, true_psd, loop, nv[i])),
+            bound_rms=_rms(minimum_variance(true_psd, loop, nv[i])),
+            simulated_rms=float(np.sqrt(np.mean(check.residual[burn:] ** 2))),
+            order=int(des.order), fudge=float(des.fudge), noise_var=float(nv[i]),
+            estimated_noise_var=float(des.noise_var[0])))
+        ctrls.append((integ, des.controller))
+    return CaseResult(case, tuple(axes), tuple(ctrls), psd)
+
+
+def results_table(results, magnitude: float) -> str:
+    """The demo's table: per case and axis, rms in mas of integrator, LQG, bound, simulation."""
+    lines = [f"MICADO SCAO tip-tilt, 500 Hz, delay 2, guide star magnitude {magnitude:g}",
+             f"{'case':<26}{'axis':<6}{'integrator':>16}{'designed LQG':>24}{'bound':>8}"
+             f"{'LQG sim.':>10}",
+             f"{'':<26}{'':<6}{'(gain) rms':>16}{'(order, fudge) rms':>24}{'rms':>8}{'rms':>10}"]
+    for res in results:
+        for name, a in zip(AXES, res.axes, strict=True):
+            lines.append(
+                f"{res.case:<26}{name:<6}{f'({a.integrator_gain:.2f}) {a.integrator_rms:.2f}':>16}"
+                f"{f'({a.order}, {a.fudge:.3g}) {a.lqg_rms:.2f}':>24}{a.bound_rms:>8.2f}"
+                f"{a.simulated_rms:>10.2f}")
+    lines.append("rms in mas per axis; integrator and LQG scored exactly on the true PSD; "
+                 "'LQG sim.' is a fresh closed-loop run")
+    return "\n".join(lines)
+
+
+def results_figure(results, axis: int = 1) -> Figure:
+    """One row per case: rejection functions and open-loop vs residual PSDs of one axis."""
+    fig = Figure(figsize=(11, 3.6 * len(results)), layout="constrained")
+    rows = np.atleast_2d(fig.subplots(len(results), 2))
+    for row, res in zip(rows, results, strict=True):
+        integ, lqg_ctrl = res.controllers[axis]
+        a = res.axes[axis]
+        true_psd = Psd(res.psd.freqs, res.psd.values[:, axis], res.psd.fs)
+        draw_rejection_and_psd(row, {f"integrator g={a.integrator_gain:.2f}": integ,
+                                     f"LQG order {a.order}": lqg_ctrl},
+                               true_psd, _loop(), a.noise_var)
+        row[0].set_title(f"{res.case} ({AXES[axis]}): rejection")
+        row[1].set_title(f"{res.case} ({AXES[axis]}): PSDs")
+    return fig
+
+
+def run(magnitude: float = 13.25, duration: float = 60.0, seed=1, cases=MICADO_CASES,
+        full_search: bool = False, progress=None):
+    """All cases; returns the list of :class:`CaseResult`."""
+    return [run_case(c, magnitude, duration, seed, full_search, progress) for c in cases]
+
+
+def _loop():
+    from ..loop import Loop
+    from ..scenarios import MICADO_DELAY, MICADO_FS
+
+    return Loop(MICADO_FS, MICADO_DELAY)
+
+
+def _rms(var) -> float:
+    return float(np.sqrt(np.asarray(var)[0]))
