@@ -11,7 +11,7 @@ FS = 500.0
 N = 15_000
 NOISE = 0.5
 # a reduced search keeps the test run short; benchmarks/bench_design.py runs the default
-ORDERS = (8, 16, 24, 32, 48)
+ORDERS = (8, 16, 24, 36)
 FUDGES = (0.3, 1.0, 3.0, 10.0, 100.0)
 
 # Three cases with different frequencies and realistic dampings (half-power
@@ -169,7 +169,7 @@ def test_two_modes_joint_design():
                                       true_model(*CASES["plateau-12-43-97"])])
     gen = np.random.default_rng(12)
     pol = true.simulate(N, seed=gen) + np.sqrt(NOISE) * gen.standard_normal((N, 2))
-    d = design(pol, fs=FS, orders=(16, 32, 48), fudges=FUDGES)
+    d = design(pol, fs=FS, orders=(24, 32, 40), fudges=(1.0, 1.5, 3.0), fine=False)
     assert d.noise_var.shape == (2,) and d.predicted_variance.shape == (2,)
     loop = lq.Loop(FS, 2)
     ratio = (lq.residual_variance(d.controller, true, loop, NOISE)

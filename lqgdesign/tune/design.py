@@ -14,9 +14,11 @@ Pipeline
     3. Each controller is scored on data it was not fitted on: the residual
        variance against the held-out disturbance spectrum,
        ``S_d = max(S_p - 2 noise_var / fs, 0)`` with ``S_p`` the Welch PSD of the
-       held-out POL (one segment of half the held-out length, Hann window, 50 %
-       overlap), computed by :func:`lqgdesign.residual_variance` (frequency
-       integration of the disturbance part, exact noise part). The score of a
+       held-out POL (:func:`lqgdesign.telemetry.welch_psd`; segments of the largest
+       power of two not above half the held-out length, Hann window, 50 % overlap:
+       about three averages at 0.24 Hz resolution for 4500 samples at 500 Hz),
+       computed by :func:`lqgdesign.residual_variance` (frequency integration of
+       the disturbance part, exact noise part). The score of a
        candidate is the sum of that variance over the modes.
     4. Coarse to fine: a geometric set of orders (2 to 64 states, more for
        several modes; with the default set the scan stops after ``PATIENCE``
