@@ -215,6 +215,16 @@ def test_rejects_nan(pol):
         design(bad, fs=FS)
 
 
+def test_rejects_no_modes():
+    with pytest.raises(LqgDesignError, match="pol"):
+        design(np.zeros((3000, 0)), fs=FS)
+
+
+def test_rejects_wrong_dimensions():
+    with pytest.raises(LqgDesignError, match="pol"):
+        design(np.zeros((3000, 2, 2)), fs=FS)
+
+
 def test_rejects_constant():
     with pytest.raises(LqgDesignError, match="constant"):
         design(np.full(3000, 2.5), fs=FS)

@@ -388,6 +388,8 @@ def _input(pol, fs, delay):
     fs = v.positive("fs", fs)
     delay = v.integer("delay", 2 if delay is None else delay, minimum=1)
     data = v.series("pol", pol, min_length=MIN_STEPS)
+    if data.shape[1] < 1:
+        raise LqgDesignError(f"pol must have at least one mode (column), got {np.shape(pol)}")
     data = data - data.mean(axis=0)
     if np.any(np.std(data, axis=0) <= 1e-12 * (np.max(np.abs(data), axis=0) + 1e-300)):
         raise LqgDesignError("pol must not be constant on any mode")
