@@ -8,6 +8,7 @@ innovation form, ``DisturbanceModel.from_innovation(InnovationForm(A, C, K, cov,
 """
 
 from .ar import ArInfo, ar, stabilize_roots
+from .denoise import NoiseRemoval, remove_noise
 from .diagnostics import (
     LjungBox,
     OrderSelection,
@@ -20,27 +21,14 @@ from .diagnostics import (
     select_order,
 )
 from .noise import noise_variance
+from .refine import RefineResult, refine
 from .stabilize import IdentificationWarning, StabilityCorrection, stable_least_squares
 from .subspace import SubspaceInfo, default_horizon, subspace, subspace_singular_values
 
 __all__ = [
-    "ArInfo", "IdentificationWarning", "LjungBox", "OrderSelection", "StabilityCorrection",
-    "SubspaceInfo", "aic", "ar", "bic", "count_params", "default_horizon", "innovations",
-    "ljung_box", "noise_variance", "prediction_error", "select_order", "stabilize_roots",
-    "stable_least_squares", "subspace", "subspace_singular_values",
+    "ArInfo", "IdentificationWarning", "LjungBox", "NoiseRemoval", "OrderSelection",
+    "RefineResult", "StabilityCorrection", "SubspaceInfo", "aic", "ar", "bic", "count_params",
+    "default_horizon", "innovations", "ljung_box", "noise_variance", "prediction_error",
+    "refine", "remove_noise", "select_order", "stabilize_roots", "stable_least_squares",
+    "subspace", "subspace_singular_values",
 ]
-
-# refine.py and denoise.py are written by another helper at the same time; until they
-# exist the rest of the package must still import, so only these two are guarded.
-try:
-    from .refine import refine  # noqa: E402, F401
-except ImportError:  # pragma: no cover - transient, while refine.py is being written
-    pass
-else:
-    __all__.append("refine")
-try:
-    from .denoise import remove_noise  # noqa: E402, F401
-except ImportError:  # pragma: no cover - transient, while denoise.py is being written
-    pass
-else:
-    __all__.append("remove_noise")
