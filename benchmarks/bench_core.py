@@ -2,7 +2,7 @@
 
 Run: ``python benchmarks/bench_core.py [--steps N]``. Ratios are measured side by
 side in this run (the machines are shared and noisy); absolute figures are for
-context. Targets (issue 2): simulator >= 10x control.forced_response on the
+context. Targets: simulator >= 10x control.forced_response on the
 same closed loop; residual_variance of an order-40 LQG < 20 ms.
 """
 

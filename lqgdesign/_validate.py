@@ -75,6 +75,9 @@ def series(name: str, value, *, n_modes: int | None = None, min_length: int = 1)
     if arr.ndim != 2:
         raise LqgDesignError(
             f"{name} must have shape (n_steps,) or (n_steps, n_modes), got {np.shape(value)}")
+    if arr.shape[1] == 0:
+        raise LqgDesignError(f"{name} must have at least one column (mode), got shape "
+                             f"{np.shape(value)}")
     if n_modes is not None and arr.shape[1] != n_modes:
         raise LqgDesignError(
             f"{name} must have {n_modes} column(s) (one per mode), got shape {np.shape(value)}")

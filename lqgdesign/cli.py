@@ -1,4 +1,4 @@
-"""Command line: ``lqgdesign demo`` (the main job on the embedded MICADO scenario)."""
+"""Command line: ``lqgdesign demo`` (the data-driven pipeline on the embedded MICADO scenario)."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import time
 
 def demo(args) -> int:
     """The data-driven pipeline on the three MICADO cases; prints a table, writes a figure."""
+    from ._files import save_figure
     from .report import micado_demo
 
     t0 = time.perf_counter()
@@ -19,7 +20,7 @@ def demo(args) -> int:
     results = micado_demo.run(magnitude=args.magnitude, duration=args.duration, seed=args.seed,
                               full_search=args.full_search, progress=progress)
     print(micado_demo.results_table(results, args.magnitude))
-    micado_demo.results_figure(results).savefig(args.output, dpi=110)
+    save_figure(micado_demo.results_figure(results), args.output, dpi=110)
     print(f"figure written to {args.output} ({time.perf_counter() - t0:.0f} s in all)")
     return 0
 

@@ -125,8 +125,20 @@ class DisturbanceModel:
     @classmethod
     def from_innovation(cls, form: InnovationForm) -> DisturbanceModel:
         """The model ``x+ = A x + K L v``, ``d = C x + L v`` with ``L L^T = innovation_cov``."""
-        L = np.linalg.cholesky(v.matrix("innovation_cov", form.innovation_cov))
-        return cls(form.A, form.K @ L, form.C, L, form.fs)
+        if not isinstance(form, InnovationForm):
+            raise LqgDesignError(f"form must be an InnovationForm, got {type(form).__name__}")
+        A, C, K = v.matrix("A", form.A), v.matrix("C", form.C), v.matrix("K", form.K)
+        cov = v.matrix("innovation_cov", form.innovation_cov)
+        n, p = A.shape[0], C.shape[0]
+        if C.shape[1] != n or K.shape != (n, p) or cov.shape != (p, p):
+            raise LqgDesignError(
+                f"innovation form shapes disagree: A {A.shape}, C {C.shape}, K {K.shape} "
+                f"(must be {(n, p)}), innovation_cov {cov.shape} (must be {(p, p)})")
+        try:
+            L = np.linalg.cholesky((cov + cov.T) / 2)
+        except np.linalg.LinAlgError:
+            raise LqgDesignError("innovation_cov must be symmetric positive definite") from None
+        return cls(A, K @ L, C, L, form.fs)
 
     @classmethod
     def stack(cls, models) -> DisturbanceModel:
@@ -192,6 +204,9 @@ class DisturbanceModel:
         ``R = D D^T + diag(noise_var)``, ``S = B D^T``.
         """
         nv = v.per_mode("noise_var", noise_var, self.n_modes, allow_zero=True)
+        if np.min(np.linalg.eigvalsh(self.D @ self.D.T + np.diag(nv))) <= 0:
+            raise LqgDesignError(
+                "noise_var must be > 0 for a model without direct noise (D D^T singular)")
         sol = solve_filter_riccati(self.A, self.C, self.B @ self.B.T,
                                    self.D @ self.D.T + np.diag(nv), self.B @ self.D.T)
         return InnovationForm(self.A, self.C, sol.K, sol.innovation_cov, self.fs)

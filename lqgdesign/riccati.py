@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
+from ._linalg import stein
 from .errors import RiccatiError
 
 #: relative residual below which scipy's answer is taken as it is
@@ -65,12 +66,15 @@ def riccati_residual(A, C, Q, R, S, P) -> float:
     scale-free, so a windshake-dominated model and a noise-dominated one are
     judged alike.
     """
-    apa = A @ P @ A.T
-    G = A @ P @ C.T + S
-    corr = G @ np.linalg.solve(C @ P @ C.T + R, G.T)
-    res = P - apa - Q + corr
-    scale = np.linalg.norm(P) + np.linalg.norm(apa) + np.linalg.norm(Q) + np.linalg.norm(corr)
-    return float(np.linalg.norm(res) / scale) if scale > 0 else 0.0
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverged candidate scores inf
+        apa = A @ P @ A.T
+        G = A @ P @ C.T + S
+        corr = G @ np.linalg.solve(C @ P @ C.T + R, G.T)
+        res = P - apa - Q + corr
+        scale = (np.linalg.norm(P) + np.linalg.norm(apa) + np.linalg.norm(Q)
+                 + np.linalg.norm(corr))
+        rel = float(np.linalg.norm(res) / scale) if scale > 0 else 0.0
+    return rel if np.isfinite(rel) else float("inf")
 
 
 def solve_filter_riccati(A, C, Q, R, S=None) -> RiccatiSolution:
@@ -121,11 +125,12 @@ def solve_filter_riccati(A, C, Q, R, S=None) -> RiccatiSolution:
         best = min(good, key=lambda c: c.residual)
         if best.residual <= MAX_RESIDUAL:
             return best
-    worst = min((c.residual for c in candidates), default=float("nan"))
+    residuals = [c.residual for c in candidates if np.isfinite(c.residual)]
+    best_residual = min(residuals) if residuals else float("inf")
     raise RiccatiError(
         "no stabilising Riccati solution with relative residual <= "
-        f"{MAX_RESIDUAL:g} was found (best residual {worst:.3g}); check that the model is "
-        "stable and the measurement noise variance is > 0")
+        f"{MAX_RESIDUAL:g} was found (best residual {best_residual:.3g}); check that the model "
+        "is stable and the measurement noise variance is > 0")
 
 
 def _finish(A, C, Q, R, S, P, method) -> RiccatiSolution:
@@ -180,4 +185,4 @@ def _newton_step(A, C, Q, R, S, K) -> np.ndarray:
     """
     Acl = A - K @ C
     rhs = Q - S @ K.T - K @ S.T + K @ R @ K.T
-    return sla.solve_discrete_lyapunov(Acl, (rhs + rhs.T) / 2)
+    return stein(Acl, (rhs + rhs.T) / 2)

@@ -9,11 +9,11 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import tempfile
 
 import numpy as np
 
 from lqgdesign import scenarios
+from lqgdesign.report import save_figure
 from lqgdesign.report.psd_figures import cumulative_psds, micado_psd_figure
 
 
@@ -29,17 +29,8 @@ def main(argv=None) -> int:
         rms = np.sqrt(p.variance())
         print(f"{label:20s} tip {rms[0]:8.2f} mas rms   tilt {rms[1]:8.2f} mas rms")
     fig = micado_psd_figure(sc)
-    # write next to the target, then rename: never leave a half-written image
     out = os.path.abspath(args.output)
-    ext = os.path.splitext(out)[1] or ".png"
-    fd, tmp = tempfile.mkstemp(suffix=ext, dir=os.path.dirname(out))
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=120)
-        os.replace(tmp, out)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    save_figure(fig, out, dpi=120)  # atomic: never a half-written image
     print(f"wrote {out}")
     return 0
 

@@ -47,11 +47,12 @@ def independent_variance(L0) -> float:
 
 def test_kolmogorov_variance_matches_noll_closed_form():
     closed = 0.449 * (D / R0) ** (5 / 3) * RAD2_TO_MAS2      # Noll 1976, per axis
-    for L0 in (np.inf, 1e9):
+    # L0 infinite: measured within 0.11 % (0.449 is rounded to 3 digits); L0 = 1e9 m still
+    # removes a fraction ~(D/L0)^(1/3) = 3e-3 (measured 0.52 %). Either catches a factor error.
+    for L0, rtol in ((np.inf, 3e-3), (1e9, 1e-2)):
         tilt = tilt_model(L0=L0)
-        # 2%: the tolerance; L0 = 1e9 m still removes ~(D/L0)^(1/3) ~ 0.3%
-        np.testing.assert_allclose(tilt.variance(), closed, rtol=0.02)
-        np.testing.assert_allclose(integrate_psd(tilt, f_lo=1e-12), closed, rtol=0.02)
+        np.testing.assert_allclose(tilt.variance(), closed, rtol=rtol)
+        np.testing.assert_allclose(integrate_psd(tilt, f_lo=1e-12), closed, rtol=rtol)
 
 
 def test_von_karman_variance_matches_independent_quadrature():

@@ -89,3 +89,22 @@ def test_controller_checks():
     non_square = control.ss([[0.5]], [[1.0, 1.0]], [[1.0]], [[0.0, 0.0]], 1 / FS)
     with pytest.raises(lq.LqgDesignError, match="as many inputs as outputs"):
         lq.residual_variance(non_square, MODEL, lq.Loop(FS))
+
+
+@pytest.mark.parametrize("form, match", [
+    ("not a form", "InnovationForm"),
+    (lq.InnovationForm(np.eye(2) * 0.5, np.ones((1, 2)), np.ones((3, 1)), np.eye(1), FS), "shapes"),
+    (lq.InnovationForm(np.eye(1) * 0.5, np.ones((1, 1)), np.ones((1, 1)), -np.eye(1), FS),
+     "positive definite"),
+])
+def test_from_innovation_bad_input(form, match):
+    with pytest.raises(lq.LqgDesignError, match=match):
+        lq.DisturbanceModel.from_innovation(form)
+
+
+def test_series_without_modes_and_singular_noise_are_refused():
+    with pytest.raises(lq.LqgDesignError, match="at least one column"):
+        lq.simulate(lq.integrator(0.3, fs=FS), np.zeros((10, 0)), lq.Loop(FS))
+    no_direct_noise = lq.DisturbanceModel([[0.9]], [[1.0]], [[1.0]], [[0.0]], FS)
+    with pytest.raises(lq.LqgDesignError, match="noise_var"):
+        lq.minimum_variance(no_direct_noise, lq.Loop(FS), 0.0)

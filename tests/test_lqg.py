@@ -36,7 +36,8 @@ def test_lqg_reaches_minimum_variance(name, delay):
     loop = lq.Loop(FS, delay)
     got = lq.residual_variance(lq.lqg(model, loop, nv), model, loop, nv)[0]
     bound = lq.minimum_variance(model, loop, nv)[0]
-    assert got == pytest.approx(bound, rel=1e-3)  # the issue's 0.1 %; reached to ~1e-9
+    # equal in exact arithmetic; measured agreement ~4e-10 (Riccati and Stein solves)
+    assert got == pytest.approx(bound, rel=1e-8)
 
 
 @pytest.mark.parametrize("name", list(models()))
@@ -140,7 +141,7 @@ def test_rtc_form_round_trip_is_exact(ctrl_name):
 
 
 def test_rtc_round_trip_responses_agree_in_extended_precision():
-    """The issue's 1e-12 criterion, in 40-digit arithmetic at a few frequencies."""
+    """Responses agree to 1e-12 relative, evaluated in 40-digit arithmetic."""
     mp = pytest.importorskip("mpmath")
     mp.mp.dps = 40
     ctrl = _controllers()["lqg"]

@@ -1,4 +1,4 @@
-"""The main job: the data-driven pipeline on the MICADO scenario, case by case.
+"""The demo: the data-driven pipeline on the MICADO scenario, case by case.
 
 For each disturbance case: a first closed loop with an integrator records
 telemetry; the POL is reconstructed from it; :func:`lqgdesign.tune.design`
@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from matplotlib.figure import Figure
 
+from .. import _validate as v
 from ..analysis.variance import minimum_variance, residual_variance
 from ..controllers.integrator import integrator
 from ..models import Psd
@@ -56,11 +57,12 @@ class CaseResult:
 def run_case(case: str, magnitude: float = 13.25, duration: float = 60.0, seed=1,
              full_search: bool = False, progress=None) -> CaseResult:
     """Run the pipeline on one MICADO case; the first half of the run records telemetry."""
-    sc = micado(case=case, magnitude=magnitude, duration=duration, seed=seed)
+    gen = v.rng(seed)
+    sc = micado(case=case, magnitude=magnitude, duration=duration, seed=gen)
     loop, nv, fs = sc.loop, sc.noise_var, sc.fs
     half = sc.disturbance.shape[0] // 2
     first = simulate(integrator(FIRST_LOOP_GAIN, fs=fs, n_modes=2), sc.disturbance[:half], loop,
-                     nv, seed=np.random.default_rng(seed).integers(2**31))
+                     nv, seed=gen)
     pol = Telemetry.from_simulation(first, loop).pol()
     psd = sc.total_psd()
     axes, ctrls = [], []
@@ -71,8 +73,7 @@ def run_case(case: str, magnitude: float = 13.25, duration: float = 60.0, seed=1
         true_psd = Psd(psd.freqs, psd.values[:, i], fs)
         gain = best_integrator_gain(true_psd, loop, nv[i])
         integ = integrator(gain, fs=fs)
-        check = simulate(des.controller, sc.disturbance[half:, i], loop, nv[i],
-                         seed=np.random.default_rng(seed + 1 + i).integers(2**31))
+        check = simulate(des.controller, sc.disturbance[half:, i], loop, nv[i], seed=gen)
         burn = min(1000, check.residual.size // 4)  # the validation run starts from rest
         axes.append(AxisResult(
             integrator_gain=float(gain[0]),
@@ -121,7 +122,9 @@ def results_figure(results, axis: int = 1) -> Figure:
 
 def run(magnitude: float = 13.25, duration: float = 60.0, seed=1, cases=MICADO_CASES,
         full_search: bool = False, progress=None):
-    """All cases; returns the list of :class:`CaseResult`."""
+    """All cases from the same seed (so they share the atmosphere): a list of CaseResult."""
+    if isinstance(seed, np.random.Generator):
+        raise v.LqgDesignError("seed must be None or an integer here: each case restarts from it")
     return [run_case(c, magnitude, duration, seed, full_search, progress) for c in cases]
 
 

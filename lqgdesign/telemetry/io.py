@@ -26,16 +26,14 @@ a failed save leaves no partial file (and an existing file untouched).
 
 from __future__ import annotations
 
-import contextlib
 import os
-import stat
-import tempfile
 import warnings
 
 import numpy as np
 from astropy.io import fits
 from astropy.utils.exceptions import AstropyWarning
 
+from .._files import atomic_write
 from ..errors import DataFileError, LqgDesignError
 from .container import Telemetry
 
@@ -60,7 +58,7 @@ def save_telemetry(telemetry: Telemetry, path) -> None:
         raise LqgDesignError(f"telemetry must be a Telemetry, got {type(telemetry).__name__}")
     path, kind = _path_kind(path)
     writer = _write_fits if kind == ".fits" else _write_npz
-    _atomic_write(path, lambda f: writer(telemetry, f))
+    atomic_write(path, lambda f: writer(telemetry, f))
 
 
 def load_telemetry(path) -> Telemetry:
@@ -107,35 +105,6 @@ def _path_kind(path) -> tuple[str, str]:
         raise LqgDesignError(
             f"path {path!r} must end in one of {', '.join(SUFFIXES)} (the suffix picks the format)")
     return path, kind
-
-
-def _atomic_write(path: str, write) -> None:
-    """``write(file)`` into a temporary file next to ``path``, then rename it onto ``path``."""
-    folder = os.path.dirname(os.path.abspath(path))
-    try:
-        fd, tmp = tempfile.mkstemp(dir=folder, prefix="." + os.path.basename(path) + ".",
-                                   suffix=".part")
-    except OSError as exc:
-        raise LqgDesignError(f"cannot write path {path!r}: {exc}") from None
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        # mkstemp makes the file private (0600); give it the mode a plain open() would
-        # have had (an existing file's mode, else rw for the owner, read for the others).
-        try:
-            mode = stat.S_IMODE(os.stat(path).st_mode)
-        except FileNotFoundError:
-            mode = 0o644
-        os.chmod(tmp, mode)
-        os.replace(tmp, path)
-    except BaseException as exc:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        if isinstance(exc, OSError):
-            raise LqgDesignError(f"cannot write path {path!r}: {exc}") from None
-        raise
 
 
 # -- FITS ---------------------------------------------------------------------------------
