@@ -34,7 +34,7 @@ def test_recovers_true_spectrum_and_bound(noise_var):
     loop = lq.Loop(FS, 2)
     got = lq.residual_variance(lq.lqg(info.model, loop, noise_var), true, loop, noise_var)
     bound = lq.minimum_variance(true, loop, noise_var)
-    # 1e-6 relative, as the task states: the LQG on the exact model attains the bound
+    # the LQG on the exact model attains the bound; 1e-6 relative covers Riccati rounding
     np.testing.assert_allclose(got, bound, rtol=1e-6)
 
 
@@ -101,16 +101,17 @@ def test_rejects_model_without_white_part():
         remove_noise(noiseless, 0.1)
 
 
-def test_innovation_of_shortcut_matches_riccati():
-    from lqgdesign.identify.denoise import innovation_of
+def test_predictor_form_shortcut_matches_riccati():
+    # remove_noise, refine and the diagnostics share this one conversion
+    from lqgdesign.identify.diagnostics import predictor_form
     true = disturbance()
     form = true.innovation_form(0.5)
     mp = lq.DisturbanceModel.from_innovation(form)
-    short = innovation_of(mp)           # K = B D^{-1}, no Riccati equation
+    short = predictor_form(mp)           # K = B D^{-1}, no Riccati equation
     ricc = mp.innovation_form(0.0)      # the Riccati route
     # both exact; the Riccati solution P = 0 is found to ~1e-12 relative
     np.testing.assert_allclose(short.K, ricc.K, rtol=1e-8, atol=1e-12)
     np.testing.assert_allclose(short.innovation_cov, ricc.innovation_cov, rtol=1e-10)
     np.testing.assert_allclose(short.K, form.K, rtol=1e-12)
     # a model that is not in innovation form (D is 1 x 4) goes through the Riccati route
-    np.testing.assert_allclose(innovation_of(true).K, true.innovation_form(0.0).K, rtol=1e-12)
+    np.testing.assert_allclose(predictor_form(true).K, true.innovation_form(0.0).K, rtol=1e-12)

@@ -137,13 +137,16 @@ def test_refine_improves_a_perturbed_model():
     p = pol_data(true, 8000, 5)
     start = pol_model(disturbance(20.3, 59.5, 151.0), 1.5 * NOISE)
     res = refine(start, p, steps=2, max_iter=150, return_info=True)
-    assert res.accepted and res.final_error < res.start_error
-    # the validation cost, recomputed by the plain loop, agrees with the one reported
-    # (same burn-in); 1e-9 relative: two exact evaluations of one sum
+    assert res.accepted
+    # the validation cost, recomputed by the plain loop on the centred record, agrees with
+    # the one reported (same burn-in); 1e-9 relative: two exact evaluations of one sum
     burn = int(min(np.ceil(3 * _tau(start)) + start.order, 2000 // 4))
-    val, w = p[-2000:], 1.0 / np.var(p[:-2000], axis=0)   # weights from the training part
-    assert naive_cost(res.model, val, 2, burn, w) == pytest.approx(res.final_error, rel=1e-9)
-    assert naive_cost(start, val, 2, burn, w) == pytest.approx(res.start_error, rel=1e-9)
+    y = p - p.mean(axis=0)                                # refine removes the mean
+    val, w = y[-2000:], 1.0 / np.var(y[:-2000], axis=0)   # weights from the training part
+    final, first = naive_cost(res.model, val, 2, burn, w), naive_cost(start, val, 2, burn, w)
+    assert final == pytest.approx(res.final_error, rel=1e-9)
+    assert first == pytest.approx(res.start_error, rel=1e-9)
+    assert final < first
     # the vibration frequencies move towards the truth
     f0 = _freqs(start)
     f1 = _freqs(res.model)
@@ -172,13 +175,16 @@ def test_refine_never_worsens_validation_error(seed):
     val = pol_data(true, 3000, seed + 100)
     start = pol_model(true)
     res = refine(start, p, steps=1, max_iter=60, validation=val, return_info=True)
-    assert res.final_error <= res.start_error
+    # the validation cost recomputed by the plain loop (each record centred, as refine
+    # does): the returned model is never worse than the start
+    burn = int(min(np.ceil(3 * _tau(start)) + start.order, 3000 // 4))
+    w = 1.0 / np.var(p, axis=0)
+    yv = val - val.mean(axis=0)
+    final, first = naive_cost(res.model, yv, 1, burn, w), naive_cost(start, yv, 1, burn, w)
     if res.accepted:
-        burn = int(min(np.ceil(3 * _tau(start)) + start.order, 3000 // 4))
-        w = 1.0 / np.var(p, axis=0)
-        assert naive_cost(res.model, val, 1, burn, w) < naive_cost(start, val, 1, burn, w)
+        assert final < first
     else:
-        assert res.model is start
+        assert res.model is start and final == first
 
 
 def test_refined_innovation_covariance_is_residual_covariance():
@@ -190,7 +196,7 @@ def test_refined_innovation_covariance_is_residual_covariance():
     form = res.model.innovation_form(0.0)
     # one-step residual variance on the training part (first 3/4), after the burn-in
     # the model was fitted with, against the model's innovation variance
-    train = p[:4500]
+    train = (p - p.mean(axis=0))[:4500]      # refine removes the mean of the whole record
     burn = int(min(np.ceil(3 * _tau(start)) + start.order, 1500 // 4))
     A, C, K = form.A, form.C, form.K
     x = np.zeros(A.shape[0])
@@ -303,6 +309,25 @@ def test_refine_identified_models(method):
     y = p - p.mean(axis=0)
     start = ar(y[:6000], 8, FS) if method == "ar" else subspace(y[:6000], 8, FS)
     res = refine(start, y, steps=2, max_iter=100, return_info=True)
-    assert res.final_error <= res.start_error
     assert res.accepted         # order 8 under-fits 8 states + noise: PEM helps
     assert np.max(np.abs(np.linalg.eigvals(res.model.A))) < 1
+    # independent check on the held-out quarter: plain-loop cost of the refined model
+    # below that of the start model (same burn-in and weights as refine)
+    val, w = y[-2000:], 1.0 / np.var(y[:-2000], axis=0)
+    burn = int(min(np.ceil(3 * _tau(start)) + start.order, 2000 // 4))
+    assert naive_cost(res.model, val, 2, burn, w) < naive_cost(start, val, 2, burn, w)
+
+
+def test_refine_and_cost_remove_the_mean():
+    # identify models zero-mean fluctuations: a constant offset of pol changes nothing
+    true = disturbance()
+    p = pol_data(true, 3000, 23)
+    start = pol_model(disturbance(20.2, 60.3, 149.5))
+    a = refine(start, p, max_iter=10, return_info=True)
+    b = refine(start, p + 40.0, max_iter=10, return_info=True)
+    # the same optimisation on data equal to rounding (offset 40 vs rms ~11: 1e-8 relative)
+    assert b.start_error == pytest.approx(a.start_error, rel=1e-8)
+    assert b.final_error == pytest.approx(a.final_error, rel=1e-6)
+    y = p - p.mean(axis=0)
+    assert R.prediction_cost(start, p + 40.0, steps=2, burn=50) == pytest.approx(
+        naive_cost(start, y, 2, 50, 1.0 / np.var(y, axis=0)), rel=1e-9)

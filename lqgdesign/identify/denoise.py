@@ -38,6 +38,7 @@ from .._linalg import freqresp, spectral_radius
 from ..errors import LqgDesignError, RiccatiError
 from ..models import DisturbanceModel, InnovationForm
 from ..riccati import solve_filter_riccati
+from .diagnostics import predictor_form
 
 #: relative accuracy of the bisection on the admissible noise scale
 _BISECT_TOL = 1e-6
@@ -96,7 +97,7 @@ def remove_noise(model_p: DisturbanceModel, noise_var, return_info: bool = False
     if np.min(np.linalg.eigvalsh(model_p.D @ model_p.D.T)) <= 0:
         raise LqgDesignError(
             "model_p must have D D^T positive definite (a POL model contains white noise)")
-    form_p = innovation_of(model_p, "model_p")
+    form_p = predictor_form(model_p, "model_p")
     A, C, K, Sp = form_p.A, form_p.C, form_p.K, form_p.innovation_cov
 
     scale, result = 1.0, form_p
@@ -131,26 +132,6 @@ def remove_noise(model_p: DisturbanceModel, noise_var, return_info: bool = False
     used.setflags(write=False)
     nv.setflags(write=False)
     return NoiseRemoval(model, used, nv, scale < 1.0, scale)
-
-
-def innovation_of(model: DisturbanceModel, name: str = "model") -> InnovationForm:
-    """Innovation form of the sequence ``model`` describes (no added noise).
-
-    A model with square invertible ``D`` and ``A - B D^{-1} C`` stable (minimum
-    phase; every ``from_innovation`` model) is its own innovation form with
-    ``K = B D^{-1}``, ``Sigma = D D^T`` (the Riccati solution is ``P = 0``); any
-    other model goes through :meth:`DisturbanceModel.innovation_form`.
-    """
-    A, B, C, D = model.A, model.B, model.C, model.D
-    if D.shape[0] == D.shape[1] and np.linalg.cond(D) < 1e10:
-        K = np.linalg.solve(D.T, B.T).T
-        if spectral_radius(A - K @ C) < 1.0:
-            cov = D @ D.T
-            return InnovationForm(A, C, K, (cov + cov.T) / 2, model.fs)
-    try:
-        return model.innovation_form(0.0)
-    except RiccatiError as exc:
-        raise LqgDesignError(f"{name} has no innovation form: {exc}") from exc
 
 
 def _scale_bound(A, C, K, Sp, nv, fs) -> float:

@@ -28,25 +28,28 @@ from scipy import stats
 from .. import _validate as v
 from .._linalg import spectral_radius
 from .._linsim import lsim
-from ..errors import LqgDesignError
+from ..errors import LqgDesignError, RiccatiError
 from ..models import DisturbanceModel, InnovationForm
 
 #: relative size of the predictor's start-up transient left out of the statistics
 _TRANSIENT_TOL = 1e-3
+#: largest condition number of ``D`` for which ``K = B D^{-1}`` is read off directly
+_MAX_COND_D = 1e10
 
 
-def _centred(pol, fs, *, min_steps: int = 2, why: str = "") -> tuple[np.ndarray, float]:
+def _centred(pol, fs, *, min_steps: int = 2, why: str = "",
+             name: str = "pol") -> tuple[np.ndarray, float]:
     """Checked, mean-removed copy of ``pol`` as (n_steps, n_modes), and the checked ``fs``.
 
     Raises LqgDesignError for a non-positive ``fs``, NaN/inf samples, a wrong
     shape, fewer than ``min_steps`` samples (``why`` says where the bound comes
-    from) and a constant (zero-variance) mode.
+    from) and a constant (zero-variance) mode; the messages call the record ``name``.
     """
     fs = v.positive("fs", fs)
-    y = v.series("pol", pol)
+    y = v.series(name, pol)
     if y.shape[0] < min_steps:
         raise LqgDesignError(
-            f"pol must have at least {min_steps} samples{' (' + why + ')' if why else ''}, "
+            f"{name} must have at least {min_steps} samples{' (' + why + ')' if why else ''}, "
             f"got {y.shape[0]}")
     size = np.max(np.abs(y), axis=0)
     y = y - y.mean(axis=0)
@@ -54,7 +57,8 @@ def _centred(pol, fs, *, min_steps: int = 2, why: str = "") -> tuple[np.ndarray,
     const = np.flatnonzero(np.max(np.abs(y), axis=0) <= 1e-12 * size)
     if const.size:
         raise LqgDesignError(
-            f"pol must vary (variance > 0) in every mode; mode(s) {const.tolist()} are constant")
+            f"{name} must vary (variance > 0) in every mode; mode(s) {const.tolist()} are "
+            "constant")
     return y, fs
 
 
@@ -69,25 +73,32 @@ def _check_model(model, n_modes: int, fs: float | None = None) -> DisturbanceMod
     return model
 
 
-def predictor_form(model: DisturbanceModel) -> InnovationForm:
+def predictor_form(model: DisturbanceModel, name: str = "model") -> InnovationForm:
     """The innovation form (steady-state Kalman predictor) of a model of ``p``.
 
-    A model built by ``DisturbanceModel.from_innovation`` (``B = K L``, ``D = L``,
-    ``D`` invertible, ``A - B D^{-1} C`` stable) is already one: ``K = B D^{-1}``,
-    ``Sigma_e = D D^T``, read off exactly. Any other model goes through the
-    Riccati equation of ``model.innovation_form(0)``, which needs ``D D^T > 0``
+    A model with square, well-conditioned ``D`` (condition number below 1e10) and
+    ``A - B D^{-1} C`` stable (minimum phase; every model built by
+    ``DisturbanceModel.from_innovation``, ``B = K L``, ``D = L``) is its own
+    innovation form: ``K = B D^{-1}``, ``Sigma_e = D D^T`` (the Riccati solution
+    is ``P = 0``), read off without solving anything. Any other model goes through
+    the Riccati equation of ``model.innovation_form(0)``, which needs ``D D^T > 0``
     (a model of the measured sequence includes its white measurement noise).
+    ``name`` is the argument named in error messages.
     """
     A, B, C, D = model.A, model.B, model.C, model.D
-    if D.shape[0] == D.shape[1] and np.linalg.matrix_rank(D) == D.shape[0]:
+    if D.shape[0] == D.shape[1] and np.linalg.cond(D) < _MAX_COND_D:
         K = np.linalg.solve(D.T, B.T).T
         if spectral_radius(A - K @ C) < 1.0:
-            return InnovationForm(A, C, K, D @ D.T, model.fs)
+            cov = D @ D.T
+            return InnovationForm(A, C, K, (cov + cov.T) / 2, model.fs)
     if np.min(np.linalg.eigvalsh(D @ D.T)) <= 0:
         raise LqgDesignError(
-            "model.D D^T must be positive definite: the model must describe the measured "
+            f"{name}.D D^T must be positive definite: the model must describe the measured "
             "sequence p (disturbance plus white measurement noise)")
-    return model.innovation_form(0.0)
+    try:
+        return model.innovation_form(0.0)
+    except RiccatiError as exc:
+        raise LqgDesignError(f"{name} has no innovation form: {exc}") from exc
 
 
 def burn_in(form: InnovationForm, n_steps: int) -> int:

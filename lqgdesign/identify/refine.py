@@ -26,13 +26,20 @@ Optimiser and gradient (the speed choice)
     The cost is minimised by L-BFGS-B (scipy) with the exact gradient from the
     adjoint recursion ``lam_k = (A - K C)^T lam_{k+1} + dl_k/dxh_k``:
     ``dJ/d(A - KC) = sum_k lam_{k+1} xh_k^T``, ``dJ/dK = sum_k lam_{k+1} p_k^T``. The
-    forward and adjoint recursions are each one run of the block LTI simulator
-    :func:`lqgdesign._linsim.lsim` (large matrix products instead of a Python
-    step per sample), so one cost and gradient costs a few milliseconds for
-    15 000 samples. casadi's automatic differentiation of the same recursion
+    forward and adjoint recursions run in compiled code, not a Python step per
+    sample: when the eigenvector basis of ``A - K C`` is well conditioned
+    (condition number at most ``1e6``) in modal coordinates, each modal state a
+    first-order recursion filtered by :func:`scipy.signal.lfilter` (one filter
+    per complex-conjugate pair); otherwise by the block LTI simulator
+    :func:`lqgdesign._linsim.lsim`. casadi's automatic differentiation of the same recursion
     (``Function.mapaccum``) took 0.8 s per gradient for 20 states and 15 000
     samples on the project machine, too slow for an inner loop; the tests use
     it as the independent check of the adjoint gradient.
+
+Data
+    As everywhere in :mod:`lqgdesign.identify`, the mean of ``pol`` is removed
+    first (the models describe zero-mean fluctuations); a ``validation`` record
+    has its own mean removed. The held-out tail is split off after centring.
 
 Initial state and transient
     ``xh_0 = 0``; the first ``burn`` predictions (about three time constants of
@@ -61,7 +68,7 @@ from .._linalg import spectral_radius
 from .._linsim import lsim
 from ..errors import LqgDesignError
 from ..models import DisturbanceModel, InnovationForm
-from .denoise import innovation_of
+from .diagnostics import _centred, predictor_form
 
 #: pole radius bound 1 - EPS of the refined A
 EPS = 1e-6
@@ -115,11 +122,12 @@ def refine(model: DisturbanceModel, pol, steps: int = 1, max_iter: int = 200,
         ``DisturbanceModel.from_innovation`` is taken as ``(A, C, K = B D^{-1})``,
         any other is brought to innovation form by ``model.innovation_form(0)``).
         Its ``fs`` is the rate of ``pol``.
-    pol : (n_steps,) or (n_steps, n_modes) POL measurement, mean removed.
+    pol : (n_steps,) or (n_steps, n_modes) POL measurement; its mean is removed.
     steps : int >= 1, prediction horizon of the cost (the loop delay for LQG).
     max_iter : int >= 1, L-BFGS-B iterations.
-    validation : optional (n_val,) or (n_val, n_modes) held-out POL data. If
-        None, the last quarter of ``pol`` is held out and the rest is fitted.
+    validation : optional (n_val,) or (n_val, n_modes) held-out POL data (its own
+        mean is removed). If None, the last quarter of ``pol`` is held out and the
+        rest is fitted.
     return_info : if True, return a :class:`RefineResult`.
 
     Returns
@@ -136,6 +144,7 @@ def refine(model: DisturbanceModel, pol, steps: int = 1, max_iter: int = 200,
     max_iter = v.integer("max_iter", max_iter, minimum=1)
     min_len = max(4 * model.order, 50) + steps
     data = v.series("pol", pol, n_modes=m, min_length=min_len)
+    data, _ = _centred(data, model.fs)
     if validation is None:
         n_val = int(round(VALIDATION_FRACTION * data.shape[0]))
         if n_val < min_len or data.shape[0] - n_val < min_len:
@@ -144,11 +153,12 @@ def refine(model: DisturbanceModel, pol, steps: int = 1, max_iter: int = 200,
                 f"for a model of order {model.order}, got {data.shape[0]}")
         train, val = data[:-n_val], data[-n_val:]
     else:
-        train, val = data, v.series("validation", validation, n_modes=m, min_length=min_len)
+        val = v.series("validation", validation, n_modes=m, min_length=min_len)
+        train, (val, _) = data, _centred(val, model.fs, name="validation")
     scale = np.std(train, axis=0)
     if np.any(scale <= 0):
-        raise LqgDesignError("pol must not be constant on any mode")
-    form = innovation_of(model)
+        raise LqgDesignError("pol must not be constant on any mode of its training part")
+    form = predictor_form(model)
 
     # work on p / std(p): C -> C / s, K -> K s (the cost weights are 1 / var(p))
     A, C, K = form.A, form.C / scale[:, None], form.K * scale[None, :]
@@ -194,16 +204,19 @@ def refine(model: DisturbanceModel, pol, steps: int = 1, max_iter: int = 200,
 
 
 def prediction_cost(model: DisturbanceModel, pol, steps: int = 1, burn: int = 0) -> float:
-    """The cost ``J`` of :func:`refine` (weights ``1 / var(pol)``) of ``model`` on ``pol``."""
+    """The cost ``J`` of :func:`refine` (weights ``1 / var(pol)``) of ``model`` on ``pol``.
+
+    The mean of ``pol`` is removed first, as in :func:`refine`; the first ``burn``
+    predictions are left out.
+    """
     if not isinstance(model, DisturbanceModel):
         raise LqgDesignError(f"model must be a DisturbanceModel, got {type(model).__name__}")
     steps = v.integer("steps", steps, minimum=1)
     burn = v.integer("burn", burn, minimum=0)
     data = v.series("pol", pol, n_modes=model.n_modes, min_length=burn + steps + 1)
+    data, _ = _centred(data, model.fs)
     scale = np.std(data, axis=0)
-    if np.any(scale <= 0):
-        raise LqgDesignError("pol must not be constant on any mode")
-    form = innovation_of(model)
+    form = predictor_form(model)
     return _cost(form.A, form.C / scale[:, None], form.K * scale[None, :], data / scale, steps,
                  burn)
 
