@@ -7,7 +7,9 @@ the noise floor except at a few narrow vibration peaks. The estimate is
 
     sigma_w^2 = (fs / 2) * median_{f in band} S_p(f) / b,
 
-with ``S_p`` Welch's PSD estimate (Hann window, 50 % overlap, mean removed) and
+with ``S_p`` Welch's PSD estimate (:func:`lqgdesign.telemetry.welch_psd`: Hann
+window, 50 % overlap, segments of 256 samples or an eighth of the record, rounded
+down to even, mean removed; the bins at 0 and ``fs/2`` are not used) and
 ``b = median(chi2_nu) / nu`` the median bias of a PSD bin with
 ``nu = 2 n_segments`` degrees of freedom (P. D. Welch, IEEE Trans. Audio
 Electroacoust. 15 (1967) 70; P. Stoica and R. Moses, *Spectral Analysis of
@@ -35,10 +37,11 @@ minimum over many small bands (measured on white noise, 15 000 samples at
 from __future__ import annotations
 
 import numpy as np
-from scipy import optimize, signal, stats
+from scipy import optimize, stats
 
 from .. import _validate as v
 from ..errors import LqgDesignError
+from ..telemetry.spectra import welch_psd
 from .diagnostics import _centred
 
 #: shortest record accepted (samples)
@@ -68,11 +71,14 @@ def noise_variance(pol, fs, fmin=None) -> np.ndarray:
     y, fs = _centred(pol, fs, min_steps=MIN_STEPS, why="Welch PSD of the noise floor")
     n = y.shape[0]
     nperseg = min(SEGMENT, n // 8)
-    f, S = signal.welch(y, fs=fs, window="hann", nperseg=nperseg, noverlap=nperseg // 2,
-                        detrend="constant", axis=0)
+    nperseg -= nperseg % 2                    # welch_psd takes even segments (grid ends at fs/2)
+    psd = welch_psd(y, fs, nperseg=nperseg, window="hann", overlap=0.5, detrend="constant")
+    f, S = psd.freqs, psd.values
     n_seg = 1 + (n - nperseg) // (nperseg - nperseg // 2)
     nu = 2 * n_seg
-    keep = f < fs / 2 * (1 - 1e-12)           # the Nyquist bin is not doubled: leave it out
+    # the DC and Nyquist bins are real-valued periodogram bins (chi-square with half the
+    # degrees of freedom of the others): leave them out (DC is below every band anyway)
+    keep = (f > 0) & (f < fs / 2 * (1 - 1e-12))
     if fmin is not None:
         fmin = v.positive("fmin", fmin)
         if fmin >= fs / 2:
