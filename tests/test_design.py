@@ -27,7 +27,7 @@ CASES = {
 # variance of the estimated pole is (1 - r^2) / N (AR(1), e.g. Brockwell & Davis, Time
 # Series: Theory and Methods, 1991, sec. 8.8), with 1 - r = pi B / fs. Over T = 21 s of
 # training data, sigma_f <= 0.0125 Hz (0.05 Hz = 4 sigma) needs B <= 0.04 Hz: these cases
-# check the 0.05 Hz requirement; the cases above are checked against 4 sigma_f
+# check the 0.05 Hz target; the cases above are checked against 4 sigma_f
 # (measured over 6 seeds: largest errors 0.03 Hz here, 0.075 Hz for B = 0.17 Hz).
 SHARP = {
     "sharp-20-55-140": ("plateau",
@@ -71,8 +71,8 @@ def test_design_near_minimum_variance(designs, name):
     loop = lq.Loop(FS, 2)
     got = lq.residual_variance(d.controller, true, loop, NOISE)[0]
     bound = lq.minimum_variance(true, loop, NOISE)[0]
-    # the task's requirement: within 10 % of the bound with the noise estimated
-    # (measured ratios are about 1.01, see the final report / benchmark)
+    # target: within 10 % of the bound with the noise estimated
+    # (measured ratios 1.007 to 1.018 for these six records)
     assert got / bound < 1.10, (got / bound, d.order, d.fudge)
 
 
@@ -153,15 +153,24 @@ def test_design_from_telemetry():
     assert got / bound < 1.2
 
 
-def test_refine_option_never_scores_worse():
+def test_refine_option_improves_an_under_fitted_design():
+    # 6 states cannot hold the 8-state disturbance plus noise: prediction-error refinement
+    # of the order-6 model is accepted, and it is judged here against the TRUE model,
+    # not against the held-out score the design selects with
     true = true_model(*CASES["plateau-20-55-140"])
     pol = pol_record(true, 6, n=6000)
-    kw = dict(fs=FS, noise_var=NOISE, orders=(8, 12), fudges=(1.0, 3.0))
+    kw = dict(fs=FS, noise_var=NOISE, orders=(6,), fudges=(1.0, 3.0), fine=False)
     plain = design(pol, **kw)
     refined = design(pol, refine=True, **kw)
-    assert np.sum(refined.predicted_variance) <= np.sum(plain.predicted_variance)
-    if refined.refined:
-        assert np.any(refined.candidates["stage"] == "refined")
+    assert refined.refined and not plain.refined
+    best = refined.candidates[np.argmin(refined.candidates["score"])]
+    assert best["stage"] == "refined"
+    loop = lq.Loop(FS, 2)
+    got = lq.residual_variance(refined.controller, true, loop, NOISE)[0]
+    before = lq.residual_variance(plain.controller, true, loop, NOISE)[0]
+    # measured over seeds 6 to 9: the true residual variance falls by 11 % to 55 %
+    # (here 5.58 -> 4.95 times the bound); a strict decrease is required
+    assert got < before, (got, before)
 
 
 def test_two_modes_joint_design():
@@ -278,11 +287,6 @@ def test_rejects_bad_validation_fraction(pol, frac):
 def test_rejects_bad_progress(pol):
     with pytest.raises(LqgDesignError, match="progress"):
         design(pol, fs=FS, progress="yes")
-
-
-def test_rejects_bad_seed(pol):
-    with pytest.raises(LqgDesignError, match="seed"):
-        design(pol, fs=FS, seed=-1)
 
 
 def test_rejects_telemetry_rate_mismatch():

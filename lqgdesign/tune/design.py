@@ -140,7 +140,7 @@ class Design:
 
 def design(pol, fs=None, delay=None, noise_var=None, orders=None, fudges=None,
            method: str = "subspace", refine: bool = False,
-           validation_fraction: float = VALIDATION_FRACTION, progress=None, seed=None,
+           validation_fraction: float = VALIDATION_FRACTION, progress=None,
            fine: bool = True) -> Design:
     """Data-driven LQG design in one call (see the module docstring for the pipeline).
 
@@ -161,14 +161,13 @@ def design(pol, fs=None, delay=None, noise_var=None, orders=None, fudges=None,
     refine : refine the best model by prediction-error minimisation.
     validation_fraction : float in [0.1, 0.9], fraction of the record held out.
     progress : None, True (print progress lines) or a callable taking one message string.
-    seed : None, int or numpy.random.Generator: validated and reserved; no step of
-        the design draws random numbers (it is deterministic).
     fine : run the fine stages (orders between the best one's neighbours, Brent
         search of the fudge).
 
     Returns
     -------
     Design
+        No step draws random numbers: the same input gives the same design.
 
     Raises
     ------
@@ -185,7 +184,6 @@ def design(pol, fs=None, delay=None, noise_var=None, orders=None, fudges=None,
     frac = v.positive("validation_fraction", validation_fraction)
     if not 0.1 <= frac <= 0.9:
         raise LqgDesignError(f"validation_fraction must be in [0.1, 0.9], got {frac!r}")
-    v.rng(seed)
     say = _progress(progress)
     loop = Loop(fs, delay)
     coarse_orders = _orders(orders, m, method)
