@@ -174,6 +174,13 @@ class DisturbanceModel:
         """Number of disturbance channels (modes)."""
         return self.C.shape[0]
 
+    def mode(self, i) -> DisturbanceModel:
+        """The model of mode ``i`` alone (rows ``i`` of ``C`` and ``D``; all states kept)."""
+        i = v.integer("i", i, minimum=0)
+        if i >= self.n_modes:
+            raise LqgDesignError(f"i must be a mode index in [0, {self.n_modes}), got {i}")
+        return DisturbanceModel(self.A, self.B, self.C[[i]], self.D[[i]], self.fs)
+
     def state_covariance(self) -> np.ndarray:
         """Stationary state covariance ``P = A P A^T + B B^T``."""
         return stein(self.A, self.B @ self.B.T)
@@ -270,6 +277,13 @@ class Psd:
     @property
     def n_modes(self) -> int:
         return self.values.shape[1]
+
+    def mode(self, i) -> Psd:
+        """The PSD of mode ``i`` alone."""
+        i = v.integer("i", i, minimum=0)
+        if i >= self.n_modes:
+            raise LqgDesignError(f"i must be a mode index in [0, {self.n_modes}), got {i}")
+        return Psd(self.freqs, self.values[:, i], self.fs)
 
     def variance(self) -> np.ndarray:
         """Integral of the PSD over [0, fs/2] (trapezoid rule), per mode."""

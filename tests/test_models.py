@@ -129,3 +129,15 @@ def test_model_psd_bad_freqs_and_mismatched_rates():
 def test_psd_bad_input(freqs, values, match):
     with pytest.raises(lq.LqgDesignError, match=match):
         lq.Psd(freqs, values, FS)
+
+
+def test_mode_extracts_one_channel():
+    a = lq.DisturbanceModel.ar([0.5], 1.0, FS)
+    b = lq.DisturbanceModel.vibration(10, 0.1, 2.0, FS)
+    s = lq.DisturbanceModel.stack([a, b])
+    assert s.mode(1).variance()[0] == pytest.approx(b.variance()[0], rel=1e-12)
+    psd = lq.Psd.from_model(s, 65)
+    np.testing.assert_array_equal(psd.mode(0).values[:, 0], psd.values[:, 0])
+    for obj in (s, psd):
+        with pytest.raises(lq.LqgDesignError, match="mode index"):
+            obj.mode(2)

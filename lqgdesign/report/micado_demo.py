@@ -70,7 +70,7 @@ def run_case(case: str, magnitude: float = 13.25, duration: float = 60.0, seed=1
         if progress:
             progress(f"{case}, {name}: designing from {pol.shape[0]} POL samples")
         des = design(pol[:, i], fs=fs, delay=loop.delay, fine=full_search)
-        true_psd = Psd(psd.freqs, psd.values[:, i], fs)
+        true_psd = psd.mode(i)
         gain = best_integrator_gain(true_psd, loop, nv[i])
         integ = integrator(gain, fs=fs)
         check = simulate(des.controller, sc.disturbance[half:, i], loop, nv[i], seed=gen)
@@ -111,10 +111,9 @@ def results_figure(results, axis: int = 1) -> Figure:
     for row, res in zip(rows, results, strict=True):
         integ, lqg_ctrl = res.controllers[axis]
         a = res.axes[axis]
-        true_psd = Psd(res.psd.freqs, res.psd.values[:, axis], res.psd.fs)
         draw_rejection_and_psd(row, {f"integrator g={a.integrator_gain:.2f}": integ,
                                      f"LQG order {a.order}": lqg_ctrl},
-                               true_psd, _loop(), a.noise_var)
+                               res.psd.mode(axis), _loop(), a.noise_var)
         row[0].set_title(f"{res.case} ({AXES[axis]}): rejection")
         row[1].set_title(f"{res.case} ({AXES[axis]}): PSDs")
     return fig

@@ -11,6 +11,7 @@ from ..analysis.variance import residual_variance
 from ..controllers.integrator import integrator
 from ..errors import LqgDesignError
 from ..loop import Loop
+from ..models import DisturbanceModel, Psd
 
 
 def best_integrator_gain(disturbance, loop: Loop, noise_var=0.0, leak=1.0,
@@ -28,6 +29,9 @@ def best_integrator_gain(disturbance, loop: Loop, noise_var=0.0, leak=1.0,
     """
     if not isinstance(loop, Loop):
         raise LqgDesignError(f"loop must be a Loop, got {type(loop).__name__}")
+    if not isinstance(disturbance, (DisturbanceModel, Psd)):
+        raise LqgDesignError("disturbance must be a DisturbanceModel or a Psd, got "
+                             f"{type(disturbance).__name__}")
     m = disturbance.n_modes
     nv = v.per_mode("noise_var", noise_var, m, allow_zero=True)
     lk = v.per_mode("leak", leak, m)
@@ -35,7 +39,7 @@ def best_integrator_gain(disturbance, loop: Loop, noise_var=0.0, leak=1.0,
     gains = np.empty(m)
     for i in range(m):
         sub_loop = Loop(loop.fs, loop.delay, og[i])
-        sub = _mode(disturbance, i)
+        sub = disturbance.mode(i)
         g_ref = 1e-3  # small enough to be stable at any delay
         g_max = g_ref * margins(integrator(g_ref, lk[i], fs=loop.fs), sub_loop)[0].gain_margin_upper
         g_max = min(g_max, 10.0)
@@ -53,15 +57,3 @@ def best_integrator_gain(disturbance, loop: Loop, noise_var=0.0, leak=1.0,
         gains[i] = res.x if res.fun <= vals[j] else grid[j]
     return gains
 
-
-def _mode(disturbance, i):
-    """One mode of a disturbance (model rows or PSD column)."""
-    from ..models import DisturbanceModel, Psd
-
-    if isinstance(disturbance, DisturbanceModel):
-        return DisturbanceModel(disturbance.A, disturbance.B, disturbance.C[[i]],
-                                disturbance.D[[i]], disturbance.fs)
-    if isinstance(disturbance, Psd):
-        return Psd(disturbance.freqs, disturbance.values[:, i], disturbance.fs)
-    raise LqgDesignError(
-        f"disturbance must be a DisturbanceModel or a Psd, got {type(disturbance).__name__}")
