@@ -18,6 +18,7 @@ from matplotlib.figure import Figure
 from .. import _validate as v
 from ..analysis.variance import minimum_variance, residual_variance
 from ..controllers.integrator import integrator
+from ..loop import Loop
 from ..models import Psd
 from ..scenarios import MICADO_CASES, micado
 from ..simulate import simulate
@@ -52,6 +53,7 @@ class CaseResult:
     axes: tuple[AxisResult, ...]
     controllers: tuple       # (integrator, LQG) per axis, for the figures
     psd: Psd
+    loop: Loop
 
 
 def run_case(case: str, magnitude: float = 13.25, duration: float = 60.0, seed=1,
@@ -84,7 +86,7 @@ def run_case(case: str, magnitude: float = 13.25, duration: float = 60.0, seed=1
             order=int(des.order), fudge=float(des.fudge), noise_var=float(nv[i]),
             estimated_noise_var=float(des.noise_var[0])))
         ctrls.append((integ, des.controller))
-    return CaseResult(case, tuple(axes), tuple(ctrls), psd)
+    return CaseResult(case, tuple(axes), tuple(ctrls), psd, loop)
 
 
 def results_table(results, magnitude: float) -> str:
@@ -113,7 +115,7 @@ def results_figure(results, axis: int = 1) -> Figure:
         a = res.axes[axis]
         draw_rejection_and_psd(row, {f"integrator g={a.integrator_gain:.2f}": integ,
                                      f"LQG order {a.order}": lqg_ctrl},
-                               res.psd.mode(axis), _loop(), a.noise_var)
+                               res.psd.mode(axis), res.loop, a.noise_var)
         row[0].set_title(f"{res.case} ({AXES[axis]}): rejection")
         row[1].set_title(f"{res.case} ({AXES[axis]}): PSDs")
     return fig
@@ -125,13 +127,6 @@ def run(magnitude: float = 13.25, duration: float = 60.0, seed=1, cases=MICADO_C
     if isinstance(seed, np.random.Generator):
         raise v.LqgDesignError("seed must be None or an integer here: each case restarts from it")
     return [run_case(c, magnitude, duration, seed, full_search, progress) for c in cases]
-
-
-def _loop():
-    from ..loop import Loop
-    from ..scenarios import MICADO_DELAY, MICADO_FS
-
-    return Loop(MICADO_FS, MICADO_DELAY)
 
 
 def _rms(var) -> float:
