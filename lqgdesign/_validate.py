@@ -89,6 +89,14 @@ def series(name: str, value, *, n_modes: int | None = None, min_length: int = 1)
     return arr
 
 
+def frequencies(freqs, fs: float) -> np.ndarray:
+    """A finite 1-D array of frequencies (Hz) within [0, fs/2]."""
+    f = matrix("freqs", freqs, ndim=1)
+    if np.any(f < 0) or np.any(f > fs / 2 * (1 + 1e-12)):
+        raise LqgDesignError(f"freqs must lie in [0, fs/2] = [0, {fs / 2:g}] Hz")
+    return f
+
+
 def rng(seed) -> np.random.Generator:
     """The one way randomness enters: ``None``, an integer seed or a ``numpy.random.Generator``."""
     if isinstance(seed, np.random.Generator):

@@ -200,7 +200,7 @@ class DisturbanceModel:
         ``S(f) = (2 / fs) diag(H H^*)`` with ``H = C (z I - A)^{-1} B + D``,
         ``z = exp(2 j pi f / fs)``. Returns shape (n_freqs, n_modes).
         """
-        f = _freqs(freqs, self.fs)
+        f = v.frequencies(freqs, self.fs)
         H = freqresp(self.A, self.B, self.C, self.D, np.exp(2j * np.pi * f / self.fs))
         return (2.0 / self.fs) * np.sum(np.abs(H) ** 2, axis=2)
 
@@ -288,13 +288,6 @@ class Psd:
     def variance(self) -> np.ndarray:
         """Integral of the PSD over [0, fs/2] (trapezoid rule), per mode."""
         return np.trapezoid(self.values, self.freqs, axis=0)
-
-
-def _freqs(freqs, fs) -> np.ndarray:
-    f = v.matrix("freqs", freqs, ndim=1)
-    if np.any(f < 0) or np.any(f > fs / 2 * (1 + 1e-12)):
-        raise LqgDesignError(f"freqs must lie in [0, fs/2] = [0, {fs / 2:g}] Hz")
-    return f
 
 
 def _same_rate(models) -> None:

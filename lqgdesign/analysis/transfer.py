@@ -37,7 +37,7 @@ def controller_response(controller, freqs, fs=None) -> np.ndarray:
     """``C(z)`` at ``freqs`` (Hz), shape (n_freqs, n_modes, n_modes)."""
     A, B, C, D = controller_matrices(controller, fs=fs)
     fs = 1.0 / controller.dt
-    return freqresp(A, B, C, D, np.exp(2j * np.pi * _freqs(freqs, fs) / fs))
+    return freqresp(A, B, C, D, np.exp(2j * np.pi * v.frequencies(freqs, fs) / fs))
 
 
 def open_loop(controller, loop: Loop, freqs) -> np.ndarray:
@@ -88,7 +88,7 @@ def open_loop_system(controller, loop: Loop) -> control.StateSpace:
 def _pieces(controller, loop, freqs):
     if not isinstance(loop, Loop):
         raise LqgDesignError(f"loop must be a Loop, got {type(loop).__name__}")
-    f = _freqs(freqs, loop.fs)
+    f = v.frequencies(freqs, loop.fs)
     Cz = controller_response(controller, f, fs=loop.fs)
     zd = np.exp(-2j * np.pi * f * loop.delay / loop.fs)
     return Cz, zd, loop.og_vector(Cz.shape[1])
@@ -97,7 +97,7 @@ def _pieces(controller, loop, freqs):
 def _closed_response(controller, loop, freqs, inputs):
     if not isinstance(loop, Loop):
         raise LqgDesignError(f"loop must be a Loop, got {type(loop).__name__}")
-    f = _freqs(freqs, loop.fs)
+    f = v.frequencies(freqs, loop.fs)
     mats = closed_loop_matrices(controller, loop).block("r", inputs)
     return freqresp(*mats, np.exp(2j * np.pi * f / loop.fs))
 
@@ -108,13 +108,6 @@ def _squeeze(H):
 
 def _ss(mats, loop, name):
     return control.ss(*mats, 1.0 / loop.fs, name=name)
-
-
-def _freqs(freqs, fs):
-    f = v.matrix("freqs", freqs, ndim=1)
-    if np.any(f < 0) or np.any(f > fs / 2 * (1 + 1e-12)):
-        raise LqgDesignError(f"freqs must lie in [0, fs/2] = [0, {fs / 2:g}] Hz")
-    return f
 
 
 def residual_psd(controller, disturbance, loop: Loop, noise_var, freqs=None) -> np.ndarray:
@@ -133,7 +126,7 @@ def residual_psd(controller, disturbance, loop: Loop, noise_var, freqs=None) -> 
     else:
         if freqs is None:
             raise LqgDesignError("freqs (Hz, in [0, fs/2]) is required for a DisturbanceModel")
-        f = _freqs(freqs, loop.fs)
+        f = v.frequencies(freqs, loop.fs)
         Sd = disturbance.psd(f)
     E = _closed_response(controller, loop, f, "d")
     N = _closed_response(controller, loop, f, "w")
