@@ -59,3 +59,10 @@ class Loop:
     def with_og(self, og) -> Loop:
         """The same loop with another optical-gain mismatch."""
         return Loop(self.fs, self.delay, og)
+
+
+def require_loop(loop) -> Loop:
+    """``loop`` itself if it is a :class:`Loop`; otherwise the toolbox's error naming it."""
+    if not isinstance(loop, Loop):
+        raise v.LqgDesignError(f"loop must be a lqgdesign.Loop, got {type(loop).__name__}")
+    return loop

@@ -26,7 +26,7 @@ from ._linsim import lsim
 from .analysis.closed_loop import closed_loop_matrices
 from .controllers.base import controller_matrices
 from .errors import LqgDesignError
-from .loop import Loop
+from .loop import Loop, require_loop
 
 
 @dataclass(frozen=True, eq=False)
@@ -69,8 +69,7 @@ def simulate(controller, disturbance, loop: Loop, noise_var=0.0, *, noise=None, 
         replaces ``loop.og``.
     saturation : float or per mode, > 0: commands are clipped to ``+-saturation``.
     """
-    if not isinstance(loop, Loop):
-        raise LqgDesignError(f"loop must be a Loop, got {type(loop).__name__}")
+    require_loop(loop)
     gen = v.rng(seed)
     one_d = np.ndim(disturbance) == 1
     d = v.series("disturbance", disturbance)

@@ -19,8 +19,7 @@ import numpy as np
 
 from .._linalg import spectral_radius
 from ..controllers.base import controller_matrices
-from ..errors import LqgDesignError
-from ..loop import Loop
+from ..loop import Loop, require_loop
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,8 +48,7 @@ class ClosedLoop:
 
 def closed_loop_matrices(controller, loop: Loop, og=None) -> ClosedLoop:
     """Assemble the closed loop of ``controller`` under ``loop`` (``og`` overrides ``loop.og``)."""
-    if not isinstance(loop, Loop):
-        raise LqgDesignError(f"loop must be a Loop, got {type(loop).__name__}")
+    require_loop(loop)
     Ac, Bc, Cc, Dc = controller_matrices(controller, fs=loop.fs)
     m, nc, dl = Dc.shape[0], Ac.shape[0], loop.delay
     g = np.diag(loop.og_vector(m) if og is None else np.broadcast_to(og, (m,)))

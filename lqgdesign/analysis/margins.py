@@ -25,7 +25,7 @@ from scipy.optimize import brentq, minimize_scalar
 from .._linalg import freqresp
 from ..controllers.base import controller_matrices, is_decoupled
 from ..errors import LqgDesignError
-from ..loop import Loop
+from ..loop import Loop, require_loop
 from .closed_loop import closed_loop_matrices
 
 
@@ -67,8 +67,7 @@ def margins(controller, loop: Loop, n_grid: int = 20001) -> list[Margins]:
     LqgDesignError
         If the controller couples modes (margins are then not per-loop quantities).
     """
-    if not isinstance(loop, Loop):
-        raise LqgDesignError(f"loop must be a Loop, got {type(loop).__name__}")
+    require_loop(loop)
     A, B, C, D = controller_matrices(controller, fs=loop.fs)
     if not is_decoupled(controller):
         raise LqgDesignError("controller must be decoupled across modes for per-mode margins")

@@ -20,7 +20,7 @@ from .. import _validate as v
 from .._linalg import freqresp
 from ..controllers.base import controller_matrices
 from ..errors import LqgDesignError
-from ..loop import Loop
+from ..loop import Loop, require_loop
 from .closed_loop import closed_loop_matrices
 
 
@@ -86,8 +86,7 @@ def open_loop_system(controller, loop: Loop) -> control.StateSpace:
 
 
 def _pieces(controller, loop, freqs):
-    if not isinstance(loop, Loop):
-        raise LqgDesignError(f"loop must be a Loop, got {type(loop).__name__}")
+    require_loop(loop)
     f = v.frequencies(freqs, loop.fs)
     Cz = controller_response(controller, f, fs=loop.fs)
     zd = np.exp(-2j * np.pi * f * loop.delay / loop.fs)
@@ -95,8 +94,7 @@ def _pieces(controller, loop, freqs):
 
 
 def _closed_response(controller, loop, freqs, inputs):
-    if not isinstance(loop, Loop):
-        raise LqgDesignError(f"loop must be a Loop, got {type(loop).__name__}")
+    require_loop(loop)
     f = v.frequencies(freqs, loop.fs)
     mats = closed_loop_matrices(controller, loop).block("r", inputs)
     return freqresp(*mats, np.exp(2j * np.pi * f / loop.fs))

@@ -27,7 +27,7 @@ import numpy as np
 from .. import _validate as v
 from .._linalg import freqresp, stein
 from ..errors import LqgDesignError
-from ..loop import Loop
+from ..loop import Loop, require_loop
 from ..models import DisturbanceModel, Psd
 from .closed_loop import closed_loop_matrices
 
@@ -133,8 +133,7 @@ def _n_modes(disturbance) -> int:
 
 
 def _check_rate(disturbance, loop) -> None:
-    if not isinstance(loop, Loop):
-        raise LqgDesignError(f"loop must be a Loop, got {type(loop).__name__}")
+    require_loop(loop)
     if abs(disturbance.fs - loop.fs) > 1e-9 * loop.fs:
         raise LqgDesignError(
             f"disturbance.fs ({disturbance.fs:g} Hz) must equal loop.fs ({loop.fs:g} Hz)")

@@ -27,7 +27,7 @@ import numpy as np
 
 from .. import _validate as v
 from ..errors import LqgDesignError
-from ..loop import Loop
+from ..loop import Loop, require_loop
 from ..models import DisturbanceModel
 from ..riccati import RiccatiSolution, solve_filter_riccati
 from .base import as_statespace
@@ -73,8 +73,7 @@ def kalman_predictor(model: DisturbanceModel, loop: Loop, noise_var, fudge=1.0,
     """
     if not isinstance(model, DisturbanceModel):
         raise LqgDesignError(f"model must be a DisturbanceModel, got {type(model).__name__}")
-    if not isinstance(loop, Loop):
-        raise LqgDesignError(f"loop must be a Loop, got {type(loop).__name__}")
+    require_loop(loop)
     if abs(model.fs - loop.fs) > 1e-9 * loop.fs:
         raise LqgDesignError(
             f"model.fs ({model.fs:g} Hz) must equal loop.fs ({loop.fs:g} Hz)")

@@ -25,7 +25,7 @@ import numpy as np
 
 from .. import _validate as v
 from ..errors import LqgDesignError
-from ..loop import Loop
+from ..loop import Loop, require_loop
 from ..models import Psd
 from ..simulate import SimulationResult
 from .spectra import welch_psd
@@ -105,8 +105,7 @@ class Telemetry:
         if not isinstance(result, SimulationResult):
             raise LqgDesignError(
                 f"result must be a lqgdesign.SimulationResult, got {type(result).__name__}")
-        if not isinstance(loop, Loop):
-            raise LqgDesignError(f"loop must be a lqgdesign.Loop, got {type(loop).__name__}")
+        require_loop(loop)
         if result.fs != loop.fs:
             raise LqgDesignError(
                 f"loop.fs ({loop.fs:g} Hz) must equal the simulation's rate result.fs "

@@ -10,7 +10,7 @@ from ..analysis.margins import margins
 from ..analysis.variance import residual_variance
 from ..controllers.integrator import integrator
 from ..errors import LqgDesignError
-from ..loop import Loop
+from ..loop import Loop, require_loop
 from ..models import DisturbanceModel, Psd
 
 
@@ -27,8 +27,7 @@ def best_integrator_gain(disturbance, loop: Loop, noise_var=0.0, leak=1.0,
     -------
     ndarray (n_modes,) of gains.
     """
-    if not isinstance(loop, Loop):
-        raise LqgDesignError(f"loop must be a Loop, got {type(loop).__name__}")
+    require_loop(loop)
     if not isinstance(disturbance, (DisturbanceModel, Psd)):
         raise LqgDesignError("disturbance must be a DisturbanceModel or a Psd, got "
                              f"{type(disturbance).__name__}")
