@@ -126,9 +126,11 @@ def residual_psd(controller, disturbance, loop: Loop, noise_var, freqs=None) -> 
             raise LqgDesignError("freqs (Hz, in [0, fs/2]) is required for a DisturbanceModel")
         f = v.frequencies(freqs, loop.fs)
         Sd = disturbance.psd(f)
-    E = _closed_response(controller, loop, f, "d")
-    N = _closed_response(controller, loop, f, "w")
-    m = E.shape[1]
+    cl = closed_loop_matrices(controller, loop)
+    m = cl.n_modes
+    # one evaluation from [d; w] to r: E in the first m input columns, N in the last m
+    H = freqresp(cl.A, cl.B, cl.C[:m], cl.D[:m], np.exp(2j * np.pi * f / loop.fs))
+    E, N = H[:, :, :m], H[:, :, m:]
     nv = v.per_mode("noise_var", noise_var, m, allow_zero=True)
     if disturbance.n_modes != m:
         raise LqgDesignError(f"controller has {m} channel(s), the disturbance "
