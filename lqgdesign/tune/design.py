@@ -49,8 +49,11 @@ from .. import _validate as v
 from ..analysis import residual_variance
 from ..controllers import lqg
 from ..errors import LqgDesignError, RiccatiError
+from ..identify import ar, noise_variance, remove_noise, subspace
+from ..identify import refine as refine_model
 from ..loop import Loop
 from ..models import DisturbanceModel, Psd
+from ..telemetry import Telemetry, welch_psd
 
 #: default coarse orders (states for one mode)
 COARSE_ORDERS = (2, 4, 6, 8, 12, 16, 24, 32, 48, 64)
@@ -189,7 +192,6 @@ def design(pol, fs=None, delay=None, noise_var=None, orders=None, fudges=None,
     coarse_orders = _orders(orders, m, method)
     coarse_fudges = _fudges(fudges)
 
-    from ..identify import noise_variance  # lazy: keeps tune importable on its own
     if noise_var is None:
         nv = np.asarray(noise_variance(data, fs), dtype=float).reshape(m)
         if not np.all(np.isfinite(nv) & (nv > 0)):
@@ -279,8 +281,6 @@ class _Search:
     def fit(self, order):
         if order in self.models:
             return self.models[order]
-        from ..identify import ar, subspace
-        from ..identify.denoise import remove_noise
         t0 = time.perf_counter()
         try:
             with warnings.catch_warnings():
@@ -336,12 +336,10 @@ class _Search:
         return res
 
     def refine_best(self, delay):
-        from ..identify.denoise import remove_noise
-        from ..identify.refine import refine
         b = self.best
         t0 = time.perf_counter()
         try:
-            model_p = refine(b.model_p, self.train, steps=delay)
+            model_p = refine_model(b.model_p, self.train, steps=delay)
         except LqgDesignError as exc:
             self.say(f"refinement not possible ({exc}); kept the model")
             return
@@ -373,9 +371,8 @@ def _between(grid, best):
 # ---------------------------------------------------------------------- inputs
 def _input(pol, fs, delay):
     """The POL array (2-D, mean removed), fs and delay, from an array or a Telemetry."""
-    if hasattr(pol, "pol") and callable(pol.pol) and hasattr(pol, "fs") and hasattr(pol, "delay"):
-        t_fs, t_delay = v.positive("telemetry.fs", pol.fs), v.integer(
-            "telemetry.delay", pol.delay, minimum=1)
+    if isinstance(pol, Telemetry):
+        t_fs, t_delay = pol.fs, pol.delay
         if fs is not None and abs(v.positive("fs", fs) - t_fs) > 1e-9 * t_fs:
             raise LqgDesignError(f"fs ({fs}) must match the telemetry's fs ({t_fs:g} Hz)")
         if delay is not None and v.integer("delay", delay, minimum=1) != t_delay:
@@ -386,8 +383,6 @@ def _input(pol, fs, delay):
     fs = v.positive("fs", fs)
     delay = v.integer("delay", 2 if delay is None else delay, minimum=1)
     data = v.series("pol", pol, min_length=MIN_STEPS)
-    if data.shape[1] < 1:
-        raise LqgDesignError(f"pol must have at least one mode (column), got {np.shape(pol)}")
     data = data - data.mean(axis=0)
     if np.any(np.std(data, axis=0) <= 1e-12 * (np.max(np.abs(data), axis=0) + 1e-300)):
         raise LqgDesignError("pol must not be constant on any mode")
@@ -428,7 +423,6 @@ def _progress(progress):
 
 def _held_out_psd(held, fs, nv) -> Psd:
     """Disturbance PSD of the held-out record: Welch PSD minus the white floor, clipped at 0."""
-    from ..telemetry.spectra import welch_psd
     n = held.shape[0]
     nperseg = 2 ** int(math.floor(math.log2(n / 2)))
     raw = welch_psd(held, fs, nperseg=nperseg)
