@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import control
 import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 
@@ -86,8 +87,6 @@ def _siso(A, b, c, d):
 
 
 def _siso_margins(mats, loop: Loop, n_grid: int) -> Margins:
-    import control
-
     fs, og, dl = loop.fs, float(loop.og), loop.delay
     ctrl = control.ss(*mats, 1.0 / fs)
     stable = closed_loop_matrices(ctrl, loop).stable

@@ -21,6 +21,7 @@ from .._linalg import freqresp
 from ..controllers.base import controller_matrices
 from ..errors import LqgDesignError
 from ..loop import Loop, require_loop
+from ..models import Psd
 from .closed_loop import closed_loop_matrices
 
 
@@ -115,8 +116,6 @@ def residual_psd(controller, disturbance, loop: Loop, noise_var, freqs=None) -> 
     disturbance modes taken as independent. ``disturbance`` is a DisturbanceModel
     (evaluated at ``freqs``) or a Psd (on its own grid; ``freqs`` must be None).
     """
-    from ..models import Psd
-
     if isinstance(disturbance, Psd):
         if freqs is not None:
             raise LqgDesignError("freqs must be None for a Psd (its own grid is used)")

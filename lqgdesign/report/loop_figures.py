@@ -6,6 +6,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ..analysis.transfer import frequency_grid, rejection, residual_psd
+from ..models import Psd
 
 
 def rejection_and_psd_figure(controllers: dict, disturbance, loop, noise_var,
@@ -27,8 +28,6 @@ def rejection_and_psd_figure(controllers: dict, disturbance, loop, noise_var,
 def draw_rejection_and_psd(axes, controllers: dict, disturbance, loop, noise_var,
                            n_freqs: int = 4000) -> None:
     """Draw the two panels of :func:`rejection_and_psd_figure` on ``axes`` (two Axes)."""
-    from ..models import Psd
-
     ax_e, ax_p = axes
     if isinstance(disturbance, Psd):
         f, sd = disturbance.freqs[1:], disturbance.values[1:, 0]
