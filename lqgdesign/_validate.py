@@ -89,6 +89,27 @@ def series(name: str, value, *, n_modes: int | None = None, min_length: int = 1)
     return arr
 
 
+def centred_series(name: str, value, *, min_length: int = 2, why: str = "") -> np.ndarray:
+    """:func:`series` with its mean removed; a constant (zero-variance) mode is refused.
+
+    ``why`` says where ``min_length`` comes from, for the error message.
+    """
+    arr = series(name, value)
+    if arr.shape[0] < min_length:
+        raise LqgDesignError(
+            f"{name} must have at least {min_length} samples{' (' + why + ')' if why else ''}, "
+            f"got {arr.shape[0]}")
+    size = np.max(np.abs(arr), axis=0)
+    arr = arr - arr.mean(axis=0)
+    # rounding leaves ~1e-16 relative wiggle on a constant after the mean is removed
+    const = np.flatnonzero(np.max(np.abs(arr), axis=0) <= 1e-12 * size)
+    if const.size:
+        raise LqgDesignError(
+            f"{name} must vary (variance > 0) in every mode; mode(s) {const.tolist()} are "
+            "constant")
+    return arr
+
+
 def frequencies(freqs, fs: float) -> np.ndarray:
     """A finite 1-D array of frequencies (Hz) within [0, fs/2]."""
     f = matrix("freqs", freqs, ndim=1)

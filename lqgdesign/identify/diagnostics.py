@@ -46,20 +46,7 @@ def _centred(pol, fs, *, min_steps: int = 2, why: str = "",
     from) and a constant (zero-variance) mode; the messages call the record ``name``.
     """
     fs = v.positive("fs", fs)
-    y = v.series(name, pol)
-    if y.shape[0] < min_steps:
-        raise LqgDesignError(
-            f"{name} must have at least {min_steps} samples{' (' + why + ')' if why else ''}, "
-            f"got {y.shape[0]}")
-    size = np.max(np.abs(y), axis=0)
-    y = y - y.mean(axis=0)
-    # rounding leaves ~1e-16 relative wiggle on a constant after the mean is removed
-    const = np.flatnonzero(np.max(np.abs(y), axis=0) <= 1e-12 * size)
-    if const.size:
-        raise LqgDesignError(
-            f"{name} must vary (variance > 0) in every mode; mode(s) {const.tolist()} are "
-            "constant")
-    return y, fs
+    return v.centred_series(name, pol, min_length=min_steps, why=why), fs
 
 
 def _check_model(model, n_modes: int, fs: float | None = None) -> DisturbanceModel:

@@ -382,11 +382,7 @@ def _input(pol, fs, delay):
         raise LqgDesignError("fs must be given (the frame rate in Hz, > 0) for an array pol")
     fs = v.positive("fs", fs)
     delay = v.integer("delay", 2 if delay is None else delay, minimum=1)
-    data = v.series("pol", pol, min_length=MIN_STEPS)
-    data = data - data.mean(axis=0)
-    if np.any(np.std(data, axis=0) <= 1e-12 * (np.max(np.abs(data), axis=0) + 1e-300)):
-        raise LqgDesignError("pol must not be constant on any mode")
-    return data, fs, delay
+    return v.centred_series("pol", pol, min_length=MIN_STEPS), fs, delay
 
 
 def _orders(orders, m, method):
