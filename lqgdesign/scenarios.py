@@ -25,7 +25,7 @@ import numpy as np
 
 from . import _validate as v
 from .disturbances.atmosphere import Atmosphere, AtmosphericTilt, Profile
-from .disturbances.psd_series import frequency_grid, grid_size, synthesize
+from .disturbances.psd_series import fft_grid, grid_size, synthesize
 from .disturbances.vibrations import micado_vibrations, vibration_model
 from .disturbances.wfs_noise import PyramidNoise, _magnitude
 from .disturbances.windshake import Windshake
@@ -138,7 +138,7 @@ def micado(case: str = "atm+windshake+vibrations", magnitude=13.25, duration=10.
         series["windshake"] = synthesize(psds["windshake"], n_steps, gen)
     if "vibrations" in case:
         model: DisturbanceModel = vibration_model(micado_vibrations(), fs)
-        f = frequency_grid(fs, n_grid)
+        f = fft_grid(fs, n_grid)
         psds["vibrations"] = Psd(f, model.psd(f), fs)
         series["vibrations"] = model.simulate(n_steps, gen)
         models["vibrations"] = model

@@ -8,7 +8,7 @@ from scipy import integrate
 from scipy.special import gamma, jv
 
 from lqgdesign.disturbances import MAS_PER_RAD, Atmosphere, AtmosphericTilt, Profile
-from lqgdesign.disturbances.psd_series import frequency_grid, sampled_psd, synthesize
+from lqgdesign.disturbances.psd_series import fft_grid, sampled_psd, synthesize
 from lqgdesign.errors import DataFileError, LqgDesignError
 
 D, R0, LAM = 38.5, 0.144, 500e-9
@@ -150,7 +150,7 @@ def test_sampled_psd_is_the_folded_frame_averaged_spectrum():
     expected = np.trapezoid(tilt.psd(f) * np.sinc(f / fs)[:, None] ** 2, f, axis=0)
     np.testing.assert_allclose(p.variance(), expected, rtol=2e-3)
     # the fast evaluation against the direct folded sum of the continuous model
-    grid = frequency_grid(fs, 2**12)
+    grid = fft_grid(fs, 2**12)
     direct = sampled_psd(tilt.psd, grid, fs, n_alias=4)
     fast = tilt.sampled_psd(fs, 2**12).values
     assert np.max(np.abs(fast / direct - 1)) < 0.03          # documented: < 3% pointwise
@@ -236,7 +236,7 @@ def test_bad_sampling_arguments():
 
 
 def test_bad_synthesis_arguments():
-    from lqgdesign.disturbances.psd_series import frequency_grid as grid
+    from lqgdesign.disturbances.psd_series import fft_grid as grid
 
     with pytest.raises(LqgDesignError, match="psd"):
         synthesize(np.ones(10), 10)

@@ -8,7 +8,7 @@ from scipy import signal
 
 import lqgdesign as lq
 from lqgdesign.disturbances import Vibration, micado_vibrations, vibration_model, vibration_series
-from lqgdesign.disturbances.psd_series import frequency_grid
+from lqgdesign.disturbances.psd_series import fft_grid
 from lqgdesign.errors import LqgDesignError
 
 FS = 500.0
@@ -47,7 +47,7 @@ def test_series_rms_and_peak_frequencies():
     # mean square at 4 sigma: var = (2/n^2) sum_|tau|<n (n - |tau|) gamma^2, gamma from the
     # model's PSD on a grid 2000 times finer than the narrowest peak (0.001 vs 2 Hz)
     P = 2**19
-    S = model.psd(frequency_grid(FS, P))
+    S = model.psd(fft_grid(FS, P))
     gam = np.fft.irfft(P * FS * S / 2, n=P, axis=0) / P
     np.testing.assert_allclose(gam[0], model.variance(), rtol=1e-3)
     tau = np.arange(1, n)

@@ -5,13 +5,13 @@ Every generator returns tip and tilt in mas on sky and its exact one-sided PSD
 """
 
 from .atmosphere import MAS_PER_RAD, Atmosphere, AtmosphericTilt, Profile
-from .psd_series import frequency_grid, grid_size, sampled_psd, synthesize
+from .psd_series import fft_grid, grid_size, sampled_psd, synthesize
 from .vibrations import Vibration, micado_vibrations, vibration_model, vibration_series
 from .wfs_noise import PyramidNoise
 from .windshake import Windshake
 
 __all__ = [
     "MAS_PER_RAD", "Atmosphere", "AtmosphericTilt", "Profile", "PyramidNoise", "Vibration",
-    "Windshake", "frequency_grid", "grid_size", "micado_vibrations", "sampled_psd",
+    "Windshake", "fft_grid", "grid_size", "micado_vibrations", "sampled_psd",
     "synthesize", "vibration_model", "vibration_series",
 ]

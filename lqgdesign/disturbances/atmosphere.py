@@ -64,7 +64,7 @@ from scipy.special import gamma, j0, j1
 from .. import _validate as v
 from ..errors import DataFileError, LqgDesignError
 from ..models import Psd
-from .psd_series import DEFAULT_GRID, frequency_grid, grid_size, sampled_psd, synthesize
+from .psd_series import DEFAULT_GRID, fft_grid, grid_size, sampled_psd, synthesize
 
 #: milliarcseconds per radian
 MAS_PER_RAD = 180.0 / np.pi * 3600e3
@@ -278,7 +278,7 @@ class AtmosphericTilt:
         fs = v.positive("fs", fs)
         if self.atmosphere.L0 == np.inf:
             raise LqgDesignError("L0 must be finite for a sampled PSD (it diverges at 0 Hz)")
-        f = frequency_grid(fs, n_grid)
+        f = fft_grid(fs, n_grid)
         n_alias = v.integer("n_alias", n_alias, minimum=0)
         # the folded sum needs the PSD at (2 n_alias + 1) n_grid / 2 frequencies; it is
         # evaluated on a log grid of 400 points per decade (10 times finer than the kernel

@@ -44,7 +44,7 @@ def grid_size(n_steps: int, minimum: int = DEFAULT_GRID) -> int:
     return int(2 ** np.ceil(np.log2(max(2 * n_steps, minimum))))
 
 
-def frequency_grid(fs, n_grid: int = DEFAULT_GRID) -> np.ndarray:
+def fft_grid(fs, n_grid: int = DEFAULT_GRID) -> np.ndarray:
     """The ``n_grid / 2 + 1`` frequencies ``j fs / n_grid`` from 0 to fs/2."""
     fs = v.positive("fs", fs)
     n_grid = v.integer("n_grid", n_grid, minimum=2)
@@ -109,11 +109,11 @@ def synthesize(psd: Psd, n_steps, seed=None) -> np.ndarray:
     gen = v.rng(seed)
     m_table = 2 * (psd.freqs.size - 1)
     if m_table >= 2 * n_steps and m_table & (m_table - 1) == 0 and np.allclose(
-            psd.freqs, frequency_grid(psd.fs, m_table), rtol=0, atol=1e-9 * psd.fs):
+            psd.freqs, fft_grid(psd.fs, m_table), rtol=0, atol=1e-9 * psd.fs):
         M, S = m_table, psd.values
     else:
         M = grid_size(n_steps)
-        f = frequency_grid(psd.fs, M)
+        f = fft_grid(psd.fs, M)
         S = np.column_stack([np.interp(f, psd.freqs, psd.values[:, i])
                              for i in range(psd.n_modes)])
     amp = np.sqrt(M * psd.fs * S / 2.0)                       # (M/2+1, n_modes)

@@ -38,7 +38,7 @@ from .. import _validate as v
 from ..errors import DataFileError, LqgDesignError
 from ..models import Psd
 from .atmosphere import MAS_PER_RAD
-from .psd_series import DEFAULT_GRID, frequency_grid, grid_size, sampled_psd, synthesize
+from .psd_series import DEFAULT_GRID, fft_grid, grid_size, sampled_psd, synthesize
 
 
 @dataclass(frozen=True, eq=False)
@@ -138,7 +138,7 @@ class Windshake:
     def sampled_psd(self, fs, n_grid: int = DEFAULT_GRID, n_alias: int = 4) -> Psd:
         """PSD of the frame-averaged windshake sampled at ``fs`` (see ``psd_series``)."""
         fs = v.positive("fs", fs)
-        f = frequency_grid(fs, n_grid)
+        f = fft_grid(fs, n_grid)
         return Psd(f, sampled_psd(self.psd, f, fs, n_alias=n_alias), fs)
 
     def series(self, n_steps, fs, seed=None) -> np.ndarray:
