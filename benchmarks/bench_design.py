@@ -14,7 +14,10 @@ same ratio for the previous version of the toolbox (``--previous REV``, default 
 commit before the replay score, run in a subprocess on a ``git archive`` of REV; the
 same cases and seeds). Then it times ``identify.refine`` on order-20 AR and subspace
 models. The target of design() v2: ratio <= 1.03 on every case at order <= 64, each
-design under 60 s.
+design under 60 s. On the 1 kHz cases it also prints what any AR model can reach: the
+AR(p) of the exact POL autocovariance (no estimation error) with its noise removed and
+the best fudge; at p = 64 it stays about 1.5 x the bound (docs/equations.md, "AR models at
+high frame rates").
 
 Run: ``python benchmarks/bench_design.py [--quick] [--previous REV | --no-previous]``.
 """
@@ -30,6 +33,7 @@ import tempfile
 import time
 
 import numpy as np
+import scipy.linalg as sla
 
 if "--lib" in sys.argv:          # run against another copy of the toolbox (the previous version)
     sys.path.insert(0, sys.argv[sys.argv.index("--lib") + 1])
@@ -160,6 +164,9 @@ def main():
     slow = max(r["time"] for r in rows.values())
     print(f"worst ratio {worst:.4f} (target <= 1.03), slowest design {slow:.1f} s "
           "(target < 60 s)")
+    for name, fs, noise, kind, vibs in cases:
+        if fs == 1000.0:
+            print(ar_capacity(name, true_model(fs, kind, vibs), noise))
     name, fs, noise, kind, vibs = CASES[0]
     true = true_model(fs, kind, vibs)
     pol = pol_record(true, noise, 7)
@@ -167,6 +174,27 @@ def main():
     for label, start in (("AR(20)", ar(train, 20, fs=fs).model),
                          ("subspace order 20", subspace(train, 20, fs=fs).model)):
         bench_refine(label, start, pol)
+
+
+def ar_capacity(name, true, noise, orders=(32, 64, 128)):
+    """What an AR model can do at all on ``true`` + white noise: the AR(p) of the exact POL
+    autocovariance (Yule-Walker, no estimation error), its noise removed, the best fudge."""
+    loop = lq.Loop(true.fs, 2)
+    bound = lq.minimum_variance(true, loop, noise)[0]
+    r, M = np.empty(max(orders) + 1), true.state_covariance()
+    for k in range(r.size):
+        r[k] = (true.C @ M @ true.C.T)[0, 0]
+        M = true.A @ M
+    r[0] += noise
+    parts = []
+    for p in orders:
+        a = sla.solve_toeplitz(r[:p], r[1:p + 1])
+        info = lq.identify.remove_noise(lq.DisturbanceModel.ar(a, r[0] - a @ r[1:p + 1],
+                                                               fs=true.fs), noise)
+        best = min(lq.residual_variance(lq.lqg(info.model, loop, info.noise_var, fudge=f),
+                                        true, loop, noise)[0] for f in np.geomspace(0.1, 1e3, 17))
+        parts.append(f"AR({p}) {best / bound:.4f}")
+    return f"AR capacity on {name} (exact autocovariance, best fudge): " + ", ".join(parts)
 
 
 def bench_refine(label, start, pol):

@@ -3,7 +3,9 @@
 Run: ``python benchmarks/bench_og_estimation.py [--seeds 20]``. On the MICADO
 atm+windshake+vibrations case (tip axis, 500 Hz, delay 2, magnitude 13.25), two loops
 designed at og = 1: the best integrator (gain optimised on the true PSD) and the LQG
-that ``design()`` makes from the POL of a first integrator run. For each loop,
+that ``design()`` makes from the POL of a first integrator run; and, since that nominal
+LQG is unstable at og 1.4 and 2, the robust LQG that ``design(..., og_range=(0.5, 2))``
+makes from the same telemetry (designed without knowing the true og either). For each loop,
 ``design_probe`` picks the cheapest sine giving 3 % from 30 s at og = 1; then for true og
 in {0.5, 0.7, 1.4, 2} and each seed, 30 s of closed loop with that probe, and
 ``identify.optical_gain`` on the telemetry. Printed side by side: the bias of the mean
@@ -37,7 +39,9 @@ def main():
     n = int(DURATION * fs)
     integ = lq.integrator(lq.best_integrator_gain(psd, loop, nv), fs=fs)
     run = lq.simulate(lq.integrator(0.3, fs=fs), first.d[:, 0], loop, nv, seed=1)
-    des = lq.design(lq.Telemetry.from_simulation(run, loop).pol(), fs=fs, delay=2, fine=False)
+    pol = lq.Telemetry.from_simulation(run, loop).pol()
+    des = lq.design(pol, fs=fs, delay=2, fine=False)
+    rob = lq.design(pol, fs=fs, delay=2, fine=False, og_range=(0.5, 2.0))
     scenarios = [lq.scenarios.micado("atm+windshake+vibrations", duration=DURATION, seed=s + 1)
                  for s in range(args.seeds)]
     print(f"MICADO atm+windshake+vibrations, tip, {DURATION:g} s per estimate, "
@@ -46,10 +50,12 @@ def main():
     print(f"best integrator gain {gain:.3g}: the 42 mas of vibrations dominate its residual "
           "(so any probe costs it ~0 %); the LQG of design() (noise variance estimated at "
           f"{des.noise_var[0]:.3g}) is stable for og in ({des.stable_range[0]:.3g}, "
-          f"{des.stable_range[1]:.3g})")
+          f"{des.stable_range[1]:.3g}); the robust LQG (same telemetry, og_range (0.5, 2)) for "
+          f"og in ({rob.stable_range[0]:.3g}, {rob.stable_range[1]:.3g})")
     print(f"{'loop':>10} {'probe Hz':>8} {'amp mas':>8} {'cost':>7} {'og':>5} {'bias %':>7} "
           f"{'spread/CRB':>10} {'reported/CRB':>12} {'CRB/og %':>8}")
-    for name, ctrl in (("integrator", integ), ("LQG", des.controller)):
+    for name, ctrl in (("integrator", integ), ("LQG", des.controller),
+                       ("robust LQG", rob.controller)):
         pd = lq.tune.design_probe(ctrl, psd, loop, nv, n_steps=n, precision=0.03)
         p = pd.probe
         head = f"{name:>10} {p.freq:8.1f} {p.amplitude[0]:8.3f} {pd.cost[0]:7.2%}"
