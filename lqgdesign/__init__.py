@@ -9,7 +9,8 @@ and the main job :mod:`~lqgdesign.demo`.
 """
 
 from . import analysis, controllers, disturbances, identify, scenarios, telemetry, tune
-from ._simulate import SimulationResult, simulate
+from ._simulate import SimulationResult, SplitSimulationResult, simulate, simulate_split
+from .actuator import Actuator
 from .analysis import Margins, closed_loop, margins, minimum_variance, residual_variance
 from .controllers import (
     KalmanPredictor,
@@ -30,11 +31,11 @@ from .tune import Design, best_integrator_gain, design
 __version__ = "0.1.0"
 
 __all__ = [
-    "DataFileError", "Design", "DisturbanceModel", "InnovationForm", "KalmanPredictor", "Loop",
-    "LqgDesignError", "Margins", "Psd", "RiccatiError", "RiccatiSolution", "SimulationResult",
-    "SineProbe",
+    "Actuator", "DataFileError", "Design", "DisturbanceModel", "InnovationForm",
+    "KalmanPredictor", "Loop", "LqgDesignError", "Margins", "Psd", "RiccatiError",
+    "RiccatiSolution", "SimulationResult", "SineProbe", "SplitSimulationResult",
     "Telemetry", "UnstableError", "analysis", "best_integrator_gain", "closed_loop",
     "controllers", "design", "disturbances", "from_rtc_form", "identify", "integrator",
     "kalman_predictor", "lqg", "margins", "minimum_variance", "residual_variance", "scenarios",
-    "simulate", "telemetry", "to_rtc_form", "tune",
+    "simulate", "simulate_split", "telemetry", "to_rtc_form", "tune",
 ]

@@ -27,12 +27,13 @@ import numpy as np
 from . import _validate as v
 from ._linsim import lsim
 from .analysis._closed_loop import closed_loop_matrices
-from .controllers._base import controller_matrices
+from .analysis._split import _actuated
+from .controllers._base import as_statespace, controller_matrices
 from .errors import LqgDesignError
 from .loop import Loop, require_loop
 from .probes import SineProbe
 
-__all__ = ["SimulationResult", "simulate"]
+__all__ = ["SimulationResult", "SplitSimulationResult", "simulate", "simulate_split"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -119,16 +120,7 @@ def simulate(controller, d, loop: Loop, noise_var=0.0, *, noise=None, seed=None,
     d = v.series("d", d)
     n_steps, m = d.shape
     mats = controller_matrices(controller, fs=loop.fs, n_modes=m)
-    if noise is not None:
-        if np.any(np.asarray(noise_var) != 0):
-            raise LqgDesignError("give either noise_var or noise, not both")
-        w = v.series("noise", noise, n_modes=m)
-        if w.shape[0] != n_steps:
-            raise LqgDesignError(f"noise must have {n_steps} samples like d, "
-                                 f"got {w.shape[0]}")
-    else:
-        sd = np.sqrt(v.per_mode("noise_var", noise_var, m, allow_zero=True))
-        w = gen.standard_normal((n_steps, m)) * sd if np.any(sd) else np.zeros_like(d)
+    w = _noise(noise, noise_var, d, gen)
     og_series = None
     if og is not None:
         og_series = v.series("og", og)
@@ -172,6 +164,152 @@ def simulate(controller, d, loop: Loop, noise_var=0.0, *, noise=None, seed=None,
     shape = (lambda a: a[:, 0].copy()) if one_d else (lambda a: np.ascontiguousarray(a))
     return SimulationResult(shape(r), shape(u), shape(y), loop.fs,
                             None if gains is None else shape(gains))
+
+
+@dataclass(frozen=True, eq=False)
+class SplitSimulationResult:
+    """Signals of a two-actuator run (:func:`simulate_split`).
+
+    Attributes
+    ----------
+    residual : array
+        ``r_k = d_k - c_{k-1}``, shaped like ``d``.
+    correction : array
+        ``c_k``, the sum of both actuators' positions, shaped like ``d``.
+    measurement : array
+        ``y_k``, shaped like ``d``.
+    command : array
+        ``(u_slow, u_fast)`` after the stroke limits, shape ``d.shape + (2,)``.
+    position : array
+        The actuators' positions ``(a_s, a_f)``, shape ``d.shape + (2,)``.
+    fs : float
+        Frame rate in Hz.
+    """
+
+    residual: np.ndarray
+    correction: np.ndarray
+    measurement: np.ndarray
+    command: np.ndarray
+    position: np.ndarray
+    fs: float
+
+    def rms(self) -> np.ndarray:
+        """Residual rms per mode (over the whole run)."""
+        r = self.residual.reshape(self.residual.shape[0], -1)
+        return np.sqrt(np.mean(r**2, axis=0))
+
+    def stroke_rms(self) -> np.ndarray:
+        """Rms position per mode and actuator, shape (n_modes, 2): slow, fast."""
+        a = self.position.reshape(self.position.shape[0], -1, 2)
+        return np.sqrt(np.mean(a**2, axis=0))
+
+    def stroke_peak(self) -> np.ndarray:
+        """Largest absolute position per mode and actuator, shape (n_modes, 2)."""
+        a = self.position.reshape(self.position.shape[0], -1, 2)
+        return np.max(np.abs(a), axis=0)
+
+
+def simulate_split(controller, d, loop: Loop, noise_var, *, slow, fast, noise=None,
+                   seed=None) -> SplitSimulationResult:
+    """Run the two-actuator loop of a split controller on the disturbance series ``d``.
+
+    Per frame: ``y_k = og (d_{k-delay+1} - c_{k-delay}) + w_k``; the split controller
+    gives ``(u_slow, u_fast)``, each clipped to its actuator's stroke (when set); each
+    actuator moves (:class:`lqgdesign.Actuator`), and ``c_k = a_s,k + a_f,k``;
+    ``r_k = d_k - c_{k-1}``. Without stroke limits the loop is linear and runs as one
+    LTI system, like :func:`simulate`; with them, frame by frame.
+
+    Parameters
+    ----------
+    controller : control.StateSpace
+        A split controller (:func:`lqgdesign.controllers.with_split`) at the loop rate.
+    d : (n_steps,) or (n_steps, n_modes) array
+        The noise-free disturbance series.
+    loop : Loop
+        Rate, delay and true optical-gain mismatch.
+    noise_var : float or (n_modes,) array
+        Variance of the white noise ``w`` drawn with ``seed`` (>= 0; 0 with ``noise``).
+    slow : Actuator
+        The slow actuator, driven by ``u_slow``.
+    fast : Actuator
+        The fast actuator, driven by ``u_fast``.
+    noise : array shaped like ``d``, optional
+        An explicit noise series ``w_k``.
+    seed : None, int or numpy.random.Generator
+        Source of the noise draw.
+    """
+    require_loop(loop)
+    A, B, Cc, Dc, Ca, Da, fs = _actuated(controller, slow, fast)
+    if abs(fs - loop.fs) > 1e-9 * loop.fs:
+        raise LqgDesignError(f"controller dt = {1 / fs:g} s does not match the loop rate: dt "
+                             f"must be 1/fs = {loop.dt:g} s")
+    one_d = np.ndim(d) == 1
+    d = v.series("d", d)
+    n_steps, m = d.shape
+    if B.shape[1] != m:
+        raise LqgDesignError(f"controller has {B.shape[1]} channel(s), d has {m} mode(s)")
+    w = _noise(noise, noise_var, d, seed)
+    strokes = [slow.stroke, fast.stroke]
+    if strokes == [None, None]:
+        run = simulate(as_statespace(A, B, Cc, Dc, fs), d, loop, noise=w)
+        r, c, y = run.residual, run.command, run.measurement
+        a = lsim(A, B, Ca, Da, y)
+        A0, B0, C0, D0 = controller_matrices(controller, split=True)
+        u = lsim(A0, B0, C0, D0, y)
+    else:
+        r, c, y, u, a = _split_step_by_step(controller, slow, fast, loop, d, w)
+    cmd, pos = u.reshape(n_steps, m, 2), a.reshape(n_steps, m, 2)
+    if one_d:
+        r, c, y, cmd, pos = r[:, 0], c[:, 0], y[:, 0], cmd[:, 0], pos[:, 0]
+    return SplitSimulationResult(r, c, y, cmd, pos, fs)
+
+
+def _split_step_by_step(controller, slow, fast, loop, d, w):
+    """The two-actuator loop frame by frame, commands clipped to the strokes."""
+    A, B, C, D = controller_matrices(controller, split=True)
+    n_steps, m = d.shape
+    acts = []
+    for act in (slow, fast):
+        g = act.discrete(fs=loop.fs)
+        mats = [np.asarray(getattr(g, k), dtype=float) for k in "ABCD"]
+        n = mats[0].shape[0]
+        mats[1], mats[2] = mats[1].reshape(n, 1), mats[2].reshape(1, n)
+        acts.append((mats, np.inf if act.stroke is None else act.stroke, np.zeros((m, n))))
+    og = loop.og_vector(m)
+    delay = loop.delay
+    x = np.zeros(A.shape[0])
+    c_hist = np.zeros((n_steps + delay, m))          # c_hist[k + delay] = c_k
+    r, c, y = (np.empty((n_steps, m)) for _ in range(3))
+    u, a = np.empty((n_steps, 2 * m)), np.empty((n_steps, 2 * m))
+    for k in range(n_steps):
+        j = k - delay + 1
+        y[k] = og * ((d[j] if j >= 0 else 0.0) - c_hist[k]) + w[k]
+        uk = C @ x + D @ y[k]
+        x = A @ x + B @ y[k]
+        for i, ((Ag, Bg, Cg, Dg), lim, state) in enumerate(acts):
+            cmd = np.clip(uk[i::2], -lim, lim)
+            u[k, i::2] = cmd
+            a[k, i::2] = state @ Cg[0] + Dg[0, 0] * cmd
+            state[:] = state @ Ag.T + np.outer(cmd, Bg[:, 0])
+        c[k] = a[k, 0::2] + a[k, 1::2]
+        c_hist[k + delay] = c[k]
+        r[k] = d[k] - c_hist[k + delay - 1]
+    return r, c, y, u, a
+
+
+def _noise(noise, noise_var, d, seed):
+    """The noise series: ``noise`` checked against ``d``, or drawn with ``noise_var``."""
+    n_steps, m = d.shape
+    if noise is not None:
+        if np.any(np.asarray(noise_var) != 0):
+            raise LqgDesignError("give either noise_var or noise, not both")
+        w = v.series("noise", noise, n_modes=m)
+        if w.shape[0] != n_steps:
+            raise LqgDesignError(f"noise must have {n_steps} samples like d, "
+                                 f"got {w.shape[0]}")
+        return w
+    sd = np.sqrt(v.per_mode("noise_var", noise_var, m, allow_zero=True))
+    return v.rng(seed).standard_normal((n_steps, m)) * sd if np.any(sd) else np.zeros_like(d)
 
 
 def _step_by_step(mats, delay, d, w, og_t, sat, s):

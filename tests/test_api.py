@@ -24,7 +24,7 @@ import lqgdesign
 
 #: the public stage packages and the public top-level modules
 PACKAGES = ("analysis", "controllers", "disturbances", "identify", "report", "telemetry", "tune")
-MODULES = ("cli", "demo", "errors", "loop", "models", "probes", "riccati", "scenarios")
+MODULES = ("actuator", "cli", "demo", "errors", "loop", "models", "probes", "riccati", "scenarios")
 
 #: the only parameters with a default that stay positional (the record constructors, frozen
 #: dataclasses, take their fields in order and are not checked): ``noise_var`` where a

@@ -4,6 +4,7 @@ from ._closed_loop import ClosedLoop, closed_loop, closed_loop_matrices
 from ._margins import Margins, is_stable, margins
 from ._og import OgSweep, og_bound, og_crb, og_sweep
 from ._replay import replay_variance
+from ._split import SplitAnalysis, split_analysis, split_correction, stroke_psd
 from ._transfer import (
     controller_response,
     frequency_grid,
@@ -18,9 +19,9 @@ from ._transfer import (
 from ._variance import minimum_variance, residual_variance
 
 __all__ = [
-    "ClosedLoop", "Margins", "OgSweep", "closed_loop", "closed_loop_matrices",
+    "ClosedLoop", "Margins", "OgSweep", "SplitAnalysis", "closed_loop", "closed_loop_matrices",
     "controller_response", "frequency_grid", "is_stable", "margins", "minimum_variance",
     "noise_system", "noise_transfer", "og_bound", "og_crb", "og_sweep", "open_loop",
     "open_loop_system", "rejection", "rejection_system", "replay_variance", "residual_psd",
-    "residual_variance",
+    "residual_variance", "split_analysis", "split_correction", "stroke_psd",
 ]

@@ -66,7 +66,7 @@ class ClosedLoop:
         return (self.A, self.B[:, ii * m:(ii + 1) * m], self.C[oi * m:(oi + 1) * m],
                 self.D[oi * m:(oi + 1) * m, ii * m:(ii + 1) * m])
 
-    def driven_by(self, model):
+    def driven_by(self, model, *, outputs=None):
         """``(A, B, C, D)`` from ``[v; w]`` to ``r``, the loop driven by ``model``'s noise.
 
         The model's states come first: ``x_d+ = A_d x_d + B_d v``, ``d = C_d x_d + D_d v``
@@ -77,13 +77,17 @@ class ClosedLoop:
         ----------
         model : DisturbanceModel
             The disturbance, on the loop's modes.
+        outputs : (C, D), optional
+            Other outputs of the loop than ``r``: rows over the loop's states and
+            ``[d; w]``, like :attr:`C` and :attr:`D`.
         """
-        Acl, Bd, Cr, Dd = self.block("r", "d")
-        _, Bw, _, Dw = self.block("r", "w")
+        m = self.n_modes
+        C, D = (self.C[:m], self.D[:m]) if outputs is None else outputs
+        Bd, Bw, Dd, Dw = self.B[:, :m], self.B[:, m:], D[:, :m], D[:, m:]
         n1 = model.n_states
-        A = np.block([[model.A, np.zeros((n1, Acl.shape[0]))], [Bd @ model.C, Acl]])
-        B = np.block([[model.B, np.zeros((n1, self.n_modes))], [Bd @ model.D, Bw]])
-        return A, B, np.hstack([Dd @ model.C, Cr]), np.hstack([Dd @ model.D, Dw])
+        A = np.block([[model.A, np.zeros((n1, self.A.shape[0]))], [Bd @ model.C, self.A]])
+        B = np.block([[model.B, np.zeros((n1, m))], [Bd @ model.D, Bw]])
+        return A, B, np.hstack([Dd @ model.C, C]), np.hstack([Dd @ model.D, Dw])
 
 
 def closed_loop_matrices(controller, loop: Loop) -> ClosedLoop:

@@ -215,6 +215,14 @@ def residual_psd(controller, disturbance, loop: Loop, noise_var, *, freqs=None) 
     freqs : (n_freqs,) array, optional
         Frequencies in Hz in [0, fs/2]; required for a model, None for a Psd.
     """
+    cl = closed_loop_matrices(controller, loop)
+    m = cl.n_modes
+    return _output_psd(cl, cl.C[:m], cl.D[:m], disturbance, noise_var, freqs)
+
+
+def _output_psd(cl, C, D, disturbance, noise_var, freqs) -> np.ndarray:
+    """One-sided PSDs (n_freqs, n_out) of the outputs ``C X + D [d; w]`` of closed loop ``cl``."""
+    m = cl.n_modes
     if isinstance(require_disturbance(disturbance), Psd):
         if freqs is not None:
             raise LqgDesignError("freqs must be None for a Psd (its own grid is used)")
@@ -222,16 +230,14 @@ def residual_psd(controller, disturbance, loop: Loop, noise_var, *, freqs=None) 
     else:
         if freqs is None:
             raise LqgDesignError("freqs (Hz, in [0, fs/2]) is required for a DisturbanceModel")
-        f = v.frequencies(freqs, loop.fs)
+        f = v.frequencies(freqs, cl.fs)
         Sd = disturbance.psd(f)
-    cl = closed_loop_matrices(controller, loop)
-    m = cl.n_modes
-    # one evaluation from [d; w] to r: E in the first m input columns, N in the last m
-    H = freqresp(cl.A, cl.B, cl.C[:m], cl.D[:m], np.exp(2j * np.pi * f / loop.fs))
-    E, N = H[:, :, :m], H[:, :, m:]
-    nv = v.per_mode("noise_var", noise_var, m, allow_zero=True)
     if disturbance.n_modes != m:
         raise LqgDesignError(f"controller has {m} channel(s), the disturbance "
                              f"{disturbance.n_modes}")
+    nv = v.per_mode("noise_var", noise_var, m, allow_zero=True)
+    # one evaluation from [d; w]: the disturbance in the first m input columns, noise in the last
+    H = freqresp(cl.A, cl.B, C, D, np.exp(2j * np.pi * f / cl.fs))
+    E, N = H[:, :, :m], H[:, :, m:]
     return (np.einsum("fij,fj->fi", np.abs(E) ** 2, Sd)
-            + np.einsum("fij,j->fi", np.abs(N) ** 2, 2.0 * nv / loop.fs))
+            + np.einsum("fij,j->fi", np.abs(N) ** 2, 2.0 * nv / cl.fs))

@@ -71,15 +71,21 @@ def residual_variance(controller, disturbance, loop: Loop, noise_var) -> np.ndar
             f"controller has {cl.n_modes} channel(s), the disturbance {m}")
     if not cl.stable:
         return np.full(m, np.inf)
+    return _output_variance(cl, cl.C[:m], cl.D[:m], disturbance, nv)
+
+
+def _output_variance(cl, C, D, disturbance, nv) -> np.ndarray:
+    """Exact variances of the outputs ``C X + D [d; w]`` of a stable closed loop ``cl``."""
+    m = cl.n_modes
     if isinstance(disturbance, DisturbanceModel):
         W = np.diag(np.concatenate([np.ones(disturbance.B.shape[1]), nv]))
-        return _white_noise_variance(*cl.driven_by(disturbance), W)
+        return _white_noise_variance(*cl.driven_by(disturbance, outputs=(C, D)), W)
     # PSD: disturbance part on the table's grid, noise part exact
-    z = np.exp(2j * np.pi * disturbance.freqs / loop.fs)
-    E = freqresp(*cl.block("r", "d"), z)                    # (nf, m, m)
+    z = np.exp(2j * np.pi * disturbance.freqs / cl.fs)
+    E = freqresp(cl.A, cl.B[:, :m], C, D[:, :m], z)        # (nf, n_out, m)
     dist = np.trapezoid(np.einsum("fij,fj->fi", np.abs(E) ** 2, disturbance.values),
                         disturbance.freqs, axis=0)
-    return dist + _white_noise_variance(*cl.block("r", "w"), np.diag(nv))
+    return dist + _white_noise_variance(cl.A, cl.B[:, m:], C, D[:, m:], np.diag(nv))
 
 
 def _white_noise_variance(A, B, C, D, W) -> np.ndarray:

@@ -15,18 +15,22 @@ __all__ = ["controller_matrices", "is_decoupled"]
 
 
 def as_statespace(A, B, C, D, fs, name: str | None = None) -> control.StateSpace:
-    """A controller ``StateSpace`` with named signals ``y[i]`` in and ``u[i]`` out."""
+    """A controller ``StateSpace`` with named signals ``y[i]`` in and ``u[i]`` out (or
+    ``u_slow[i], u_fast[i]`` for a split controller, two outputs per input)."""
     A, B, C, D = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (A, B, C, D))
-    m = D.shape[0]
-    kwargs = {"inputs": [f"y[{i}]" for i in range(m)], "outputs": [f"u[{i}]" for i in range(m)]}
+    p, m = D.shape
+    outputs = ([f"u[{i}]" for i in range(m)] if p == m else
+               [f"u_{kind}[{i}]" for i in range(m) for kind in ("slow", "fast")])
+    kwargs = {"inputs": [f"y[{i}]" for i in range(m)], "outputs": outputs}
     if name:
         kwargs["name"] = name
     if A.size == 0:
-        A, B, C = np.zeros((0, 0)), np.zeros((0, m)), np.zeros((m, 0))
+        A, B, C = np.zeros((0, 0)), np.zeros((0, m)), np.zeros((p, 0))
     return control.ss(A, B, C, D, 1.0 / fs, **kwargs)
 
 
-def controller_matrices(controller, *, fs: float | None = None, n_modes: int | None = None):
+def controller_matrices(controller, *, fs: float | None = None, n_modes: int | None = None,
+                        split: bool = False):
     """The matrices ``(A, B, C, D)`` of a controller, after checking what it is.
 
     Parameters
@@ -37,13 +41,16 @@ def controller_matrices(controller, *, fs: float | None = None, n_modes: int | N
         Loop rate in Hz the controller's ``dt`` must match.
     n_modes : int, optional
         Number of channels the controller must have.
+    split : bool
+        Accept a split controller too (:func:`lqgdesign.controllers.with_split`: two
+        outputs, ``u_slow`` and ``u_fast``, per input).
 
     Raises
     ------
     LqgDesignError
         If ``controller`` is not a discrete ``control.StateSpace`` with as many
-        inputs as outputs, whose ``dt`` is ``1 / fs`` (when ``fs`` is given) and
-        which has ``n_modes`` channels (when given).
+        inputs as outputs (or twice as many outputs, with ``split``), whose ``dt`` is
+        ``1 / fs`` (when ``fs`` is given) and which has ``n_modes`` channels (when given).
     """
     if not isinstance(controller, control.StateSpace):
         raise LqgDesignError(
@@ -55,17 +62,24 @@ def controller_matrices(controller, *, fs: float | None = None, n_modes: int | N
         raise LqgDesignError(
             f"controller dt = {dt:g} s does not match the loop rate: dt must be 1/fs = "
             f"{1.0 / fs:g} s")
-    if controller.ninputs != controller.noutputs:
+    if controller.noutputs not in ((controller.ninputs, 2 * controller.ninputs) if split
+                                   else (controller.ninputs,)):
+        what = "as many outputs as inputs, or two per input" if split else \
+            "as many inputs as outputs (one per mode)"
+        hint = ("; a split controller (u_slow, u_fast per mode) needs two actuators: use "
+                "lqgdesign.simulate_split or lqgdesign.analysis.split_analysis"
+                if not split and controller.noutputs == 2 * controller.ninputs else "")
         raise LqgDesignError(
-            f"controller must have as many inputs as outputs (one per mode), got "
-            f"{controller.ninputs} inputs and {controller.noutputs} outputs")
+            f"controller must have {what}, got {controller.ninputs} inputs and "
+            f"{controller.noutputs} outputs{hint}")
     if n_modes is not None and controller.ninputs != n_modes:
         raise LqgDesignError(
             f"controller has {controller.ninputs} channel(s), the disturbance {n_modes}")
     mats = [np.asarray(getattr(controller, k), dtype=float) for k in "ABCD"]
-    n, m = mats[0].shape[0], controller.ninputs
+    n, m, p = mats[0].shape[0], controller.ninputs, controller.noutputs
     mats[1] = mats[1].reshape(n, m)
-    mats[2] = mats[2].reshape(m, n)
+    mats[2] = mats[2].reshape(p, n)
+    mats[3] = mats[3].reshape(p, m)
     if not all(np.all(np.isfinite(x)) for x in mats):
         raise LqgDesignError("controller matrices must be finite")
     return tuple(mats)

@@ -11,6 +11,9 @@ Standard form: ``x_{k+1} = A x_k + B y_k``, ``u_k = C x_k + D y_k``.
 * Standard to RTC, with ``s_k = [x_{k+1}; u_k]``: ``A1 = [[A, 0], [C, 0]]``,
   ``B1 = [B; D]``, ``C1 = [0, I]`` (``m`` more states than the standard form,
   exact for every controller, including those with a singular ``A``).
+
+A split controller (:func:`lqgdesign.controllers.with_split`, outputs ``u_slow`` and
+``u_fast`` per mode) converts the same way, with two rows of ``C1`` per mode.
 """
 
 from __future__ import annotations
@@ -31,9 +34,9 @@ def to_rtc_form(controller: control.StateSpace):
     Parameters
     ----------
     controller : control.StateSpace
-        Discrete controller from ``y`` to ``u``.
+        Discrete controller from ``y`` to ``u`` (or a split controller).
     """
-    A, B, C, D = controller_matrices(controller)
+    A, B, C, D = controller_matrices(controller, split=True)
     n, m = A.shape[0], D.shape[0]
     A1 = np.zeros((n + m, n + m))
     A1[:n, :n] = A
@@ -52,8 +55,8 @@ def from_rtc_form(A1, B1, C1, *, fs) -> control.StateSpace:
         RTC state matrix.
     B1 : (n, m) array
         RTC input matrix (one column per mode).
-    C1 : (m, n) array
-        RTC output matrix.
+    C1 : (m, n) or (2 m, n) array
+        RTC output matrix (two rows per mode for a split controller).
     fs : float
         Loop rate in Hz (> 0), not the period: the controller's ``dt`` is ``1 / fs``.
     """
@@ -65,7 +68,8 @@ def from_rtc_form(A1, B1, C1, *, fs) -> control.StateSpace:
     if B1.shape[0] != n or C1.shape[1] != n:
         raise LqgDesignError(
             f"B1 must have {n} rows and C1 {n} columns, got {B1.shape} and {C1.shape}")
-    if B1.shape[1] != C1.shape[0]:
+    if C1.shape[0] not in (B1.shape[1], 2 * B1.shape[1]):
         raise LqgDesignError(
-            f"B1 columns ({B1.shape[1]}) must equal C1 rows ({C1.shape[0]}): one per mode")
+            f"C1 rows ({C1.shape[0]}) must equal B1 columns ({B1.shape[1]}), one per mode, or "
+            "be twice as many (a split controller)")
     return as_statespace(A1, B1, C1 @ A1, C1 @ B1, fs, name="rtc")

@@ -1,0 +1,146 @@
+"""Actuator models: the mirror between the command ``u`` and the correction it applies.
+
+An actuator is a continuous-time low-pass of unit DC gain, defined by its -3 dB
+bandwidth ``f_b``:
+
+* first order: ``H(s) = 1 / (1 + s / w_b)``, ``w_b = 2 pi f_b``;
+* second order: ``H(s) = w_n^2 / (s^2 + 2 zeta w_n s + w_n^2)`` with
+  ``w_n = w_b / sqrt(x)``, ``x = 1 - 2 zeta^2 + sqrt((1 - 2 zeta^2)^2 + 1)``
+  (the root of ``|H(j w_b)|^2 = 1/2``; ``x = 1`` at ``zeta = 1/sqrt(2)``).
+
+In the loop the command ``u_k``, computed at the end of frame ``k``, is held during
+frame ``k + 1`` (zero-order hold), and the correction of frame ``k + 1`` is the
+mirror position reached at the end of that frame: ``a_k = H_zoh(z) z u_k`` (the
+ZOH equivalent ``Phi = exp(A_c T)``, ``Gamma = int_0^T exp(A_c s) ds B_c``, taken
+one sample ahead: ``(Phi, Gamma, C_c Phi, C_c Gamma)``). An infinitely fast
+actuator gives ``a_k = u_k``, the loop convention's ideal actuator. The frame
+average of the position would add about half a frame of lag; this model leaves it
+out. An extra delay of ``n`` frames multiplies by ``z^-n``. The stroke limit clips the
+command to ``+-stroke`` before the actuator (simulation only: analysis is linear).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import control
+import numpy as np
+import scipy.linalg as sla
+
+from . import _validate as v
+from .errors import LqgDesignError
+
+__all__ = ["ACTUATOR_ORDERS", "Actuator"]
+
+#: orders of the actuator model
+ACTUATOR_ORDERS = (1, 2)
+
+
+@dataclass(frozen=True)
+class Actuator:
+    """A unit-DC-gain actuator model (see the module docstring).
+
+    Parameters
+    ----------
+    bandwidth : float
+        -3 dB bandwidth in Hz of the continuous model (> 0; ``inf`` for an ideal,
+        instantaneous actuator).
+    order : int
+        1 (first-order low-pass) or 2 (second order).
+    damping : float
+        Damping ratio of the second-order model (> 0; ignored for order 1).
+    stroke : float, optional
+        Largest command magnitude (> 0), in the units of the mode; None for no limit.
+    delay : int
+        Extra delay in frames (>= 0) on top of the loop's.
+    """
+
+    bandwidth: float
+    order: int = 1
+    damping: float = 1 / math.sqrt(2)
+    stroke: float | None = None
+    delay: int = 0
+
+    def __post_init__(self):
+        try:
+            bw = float(self.bandwidth)
+        except (TypeError, ValueError):
+            bw = float("nan")
+        if not bw > 0:
+            raise LqgDesignError(f"bandwidth must be > 0 Hz (inf: ideal), got {self.bandwidth!r}")
+        object.__setattr__(self, "bandwidth", bw)
+        if self.order not in ACTUATOR_ORDERS or isinstance(self.order, bool):
+            raise LqgDesignError(f"order must be one of {ACTUATOR_ORDERS}, got {self.order!r}")
+        object.__setattr__(self, "damping", v.positive("damping", self.damping))
+        if self.stroke is not None:
+            object.__setattr__(self, "stroke", v.positive("stroke", self.stroke))
+        object.__setattr__(self, "delay", v.integer("delay", self.delay, minimum=0))
+
+    @classmethod
+    def ideal(cls, *, stroke: float | None = None) -> Actuator:
+        """The instantaneous actuator of the loop convention (``a_k = u_k``).
+
+        Parameters
+        ----------
+        stroke : float, optional
+            Largest command magnitude (> 0); None for no limit.
+        """
+        return cls(math.inf, stroke=stroke)
+
+    @property
+    def is_ideal(self) -> bool:
+        """True for an instantaneous actuator with no extra delay."""
+        return math.isinf(self.bandwidth) and self.delay == 0
+
+    def continuous(self):
+        """``(A_c, B_c, C_c)`` of the continuous model (empty for an ideal actuator)."""
+        if math.isinf(self.bandwidth):
+            return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0))
+        wb = 2 * math.pi * self.bandwidth
+        if self.order == 1:
+            return np.array([[-wb]]), np.array([[wb]]), np.array([[1.0]])
+        z = self.damping
+        wn = wb / math.sqrt(1 - 2 * z * z + math.sqrt((1 - 2 * z * z) ** 2 + 1))
+        return (np.array([[0.0, 1.0], [-wn * wn, -2 * z * wn]]), np.array([[0.0], [wn * wn]]),
+                np.array([[1.0, 0.0]]))
+
+    def discrete(self, *, fs) -> control.StateSpace:
+        """The actuator at frame rate ``fs``: a SISO ``control.StateSpace`` from ``u`` to ``a``.
+
+        Parameters
+        ----------
+        fs : float
+            Frame rate in Hz (> 0).
+        """
+        fs = v.positive("fs", fs)
+        Ac, Bc, Cc = self.continuous()
+        n = Ac.shape[0]
+        M = np.zeros((n + 1, n + 1))
+        M[:n, :n], M[:n, n:] = Ac, Bc
+        E = sla.expm(M / fs)
+        Phi, Gam = E[:n, :n], E[:n, n:]
+        A, B, C, D = Phi, Gam, Cc @ Phi, Cc @ Gam if n else np.ones((1, 1))
+        for _ in range(self.delay):                 # z^-1: one more state holding the output
+            k = A.shape[0]
+            A = np.block([[A, np.zeros((k, 1))], [C, np.zeros((1, 1))]])
+            B = np.vstack([B, D])
+            C, D = np.hstack([np.zeros((1, k)), np.ones((1, 1))]), np.zeros((1, 1))
+        if A.size == 0:
+            A, B, C = np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0))
+        return control.ss(A, B, C, D, 1.0 / fs, inputs=["u"], outputs=["a"], name="actuator")
+
+    def response(self, freqs, *, fs) -> np.ndarray:
+        """Complex frequency response ``a / u`` of :meth:`discrete` at ``freqs`` (Hz).
+
+        Parameters
+        ----------
+        freqs : array
+            Frequencies in Hz, in [0, fs/2].
+        fs : float
+            Frame rate in Hz (> 0).
+        """
+        fs = v.positive("fs", fs)
+        f = v.frequencies(freqs, fs)
+        sys = self.discrete(fs=fs)
+        return np.asarray(sys(np.exp(2j * np.pi * f / fs))).reshape(f.shape)

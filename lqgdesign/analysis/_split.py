@@ -1,0 +1,210 @@
+"""The two-actuator loop: a split controller driving a slow and a fast actuator.
+
+A split controller (:func:`lqgdesign.controllers.with_split`) sends ``u_slow`` to the slow
+actuator ``G_s`` and ``u_fast`` to the fast one ``G_f`` (:class:`lqgdesign.Actuator`),
+and the correction is the sum of both positions, per mode::
+
+    c = G_s u_slow + G_f u_fast,   r_k = d_k - c_{k-1},
+    y_k = og (d_{k-delay+1} - c_{k-delay}) + w_k.
+
+From ``y`` to ``c`` this is an ordinary controller, :func:`split_correction`, so every
+one-actuator analysis (residual variance and PSD, rejection, margins, OG sweep) applies
+to it exactly. The strokes (actuator positions ``a_s = G_s u_slow``, ``a_f = G_f u_fast``)
+are further outputs of the same closed loop, and their variances and PSDs come by the
+same exact routes (Stein equation for a model, the PSD table for a Psd).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+import numpy as np
+import scipy.linalg as sla
+
+from .. import _validate as v
+from ..actuator import Actuator
+from ..controllers._base import as_statespace, controller_matrices, is_decoupled
+from ..errors import LqgDesignError
+from ..loop import Loop, require_loop
+from ..models import require_disturbance
+from ._closed_loop import closed_loop_matrices
+from ._margins import margins as loop_margins
+from ._transfer import _output_psd
+from ._variance import _output_variance
+
+__all__ = ["SplitAnalysis", "split_analysis", "split_correction", "stroke_psd"]
+
+
+def _actuated(controller, slow, fast):
+    """``(A, B, Cc, Dc, Ca, Da, fs)``: from ``y`` to the correction ``c`` (m rows) and to the
+    positions ``[a_s0, a_f0, a_s1, a_f1, ..]`` (2 m rows), with shared states."""
+    for name, act in (("slow", slow), ("fast", fast)):
+        if not isinstance(act, Actuator):
+            raise LqgDesignError(f"{name} must be an lqgdesign.Actuator, got "
+                                 f"{type(act).__name__}")
+    A, B, C, D = controller_matrices(controller, split=True)
+    m = B.shape[1]
+    if D.shape[0] != 2 * m:
+        raise LqgDesignError(
+            "controller must be a split controller (lqgdesign.controllers.with_split: "
+            f"u_slow and u_fast per mode), got {D.shape[0]} outputs for {m} inputs")
+    fs = 1.0 / controller.dt
+    per_mode = []
+    for act in (slow, fast):
+        g = act.discrete(fs=fs)
+        per_mode.append([np.asarray(getattr(g, k), dtype=float) for k in "ABCD"])
+    # actuator bank: inputs [u_s0, u_f0, ..], outputs [a_s0, a_f0, ..]
+    blocks = [per_mode[0], per_mode[1]] * m
+    Ag = sla.block_diag(*[b[0] for b in blocks])
+    Bg = sla.block_diag(*[b[1].reshape(-1, 1) for b in blocks])
+    Cg = sla.block_diag(*[b[2].reshape(1, -1) for b in blocks])
+    Dg = sla.block_diag(*[b[3].reshape(1, 1) for b in blocks])
+    n, ng = A.shape[0], Ag.shape[0]
+    As = np.block([[A, np.zeros((n, ng))], [Bg @ C, Ag]])
+    Bs = np.vstack([B, Bg @ D])
+    Ca, Da = np.hstack([Dg @ C, Cg]), Dg @ D
+    S = np.kron(np.eye(m), np.ones((1, 2)))          # c_i = a_s,i + a_f,i
+    return As, Bs, S @ Ca, S @ Da, Ca, Da, fs
+
+
+def split_correction(controller, *, slow, fast) -> control.StateSpace:
+    """The controller from ``y`` to the total correction ``c = G_s u_slow + G_f u_fast``.
+
+    With ideal actuators it is the unsplit controller (``u_slow + u_fast = u``). Pass it,
+    with the same ``loop``, to any analysis of a one-actuator loop.
+
+    Parameters
+    ----------
+    controller : control.StateSpace
+        A split controller (:func:`lqgdesign.controllers.with_split`).
+    slow : Actuator
+        The slow actuator, driven by ``u_slow``.
+    fast : Actuator
+        The fast actuator, driven by ``u_fast``.
+    """
+    A, B, C, D, _, _, fs = _actuated(controller, slow, fast)
+    return as_statespace(A, B, C, D, fs, name="split_correction")
+
+
+def _stroke_rows(controller, slow, fast, loop):
+    """The closed loop of the correction and its rows for the positions ``a``."""
+    require_loop(loop)
+    A, B, C, D, Ca, Da, fs = _actuated(controller, slow, fast)
+    if abs(fs - loop.fs) > 1e-9 * loop.fs:
+        raise LqgDesignError(f"controller dt = {1 / fs:g} s does not match the loop rate: dt "
+                             f"must be 1/fs = {loop.dt:g} s")
+    cl = closed_loop_matrices(as_statespace(A, B, C, D, fs), loop)
+    m = cl.n_modes
+    Cy, Dy = cl.C[2 * m:], cl.D[2 * m:]               # y rows of the closed loop
+    rows_C = Da @ Cy
+    rows_C[:, :A.shape[0]] += Ca                      # the correction's states come first
+    return cl, rows_C, Da @ Dy
+
+
+@dataclass(frozen=True, eq=False)
+class SplitAnalysis:
+    """The exact stationary figures of a two-actuator loop (:func:`split_analysis`).
+
+    Attributes
+    ----------
+    correction : control.StateSpace
+        :func:`split_correction`: the equivalent one-actuator controller.
+    residual_variance : (n_modes,) array
+        Variance of ``r``; inf if the loop is unstable.
+    stroke_rms : (n_modes, 2) array
+        Rms position of the slow (column 0) and fast (column 1) actuator.
+    margins : list of Margins
+        Per-mode margins of the loop (empty for a controller coupling modes).
+    stable : bool
+        True when the closed loop is stable.
+    """
+
+    correction: control.StateSpace
+    residual_variance: np.ndarray
+    stroke_rms: np.ndarray
+    margins: list
+    stable: bool
+
+
+def split_analysis(controller, disturbance, loop: Loop, noise_var, *, slow,
+                   fast) -> SplitAnalysis:
+    """Residual variance, stroke rms per actuator and margins of a two-actuator loop.
+
+    Parameters
+    ----------
+    controller : control.StateSpace
+        A split controller (:func:`lqgdesign.controllers.with_split`).
+    disturbance : DisturbanceModel or Psd
+        The disturbance on the controller's modes.
+    loop : Loop
+        Rate, delay and true optical-gain mismatch.
+    noise_var : float or (n_modes,) array
+        Variance of the measurement noise (>= 0).
+    slow : Actuator
+        The slow actuator, driven by ``u_slow``.
+    fast : Actuator
+        The fast actuator, driven by ``u_fast``.
+
+    Examples
+    --------
+    With ideal actuators the split changes nothing in the loop, and the strokes add up
+    to the command:
+
+    >>> import lqgdesign as lq
+    >>> from lqgdesign.controllers import split_filter, with_split
+    >>> fs, loop = 500.0, lq.Loop(500.0, delay=2)
+    >>> model = lq.DisturbanceModel.vibration(2.0, 0.3, 10.0, fs=fs)
+    >>> ctrl = lq.lqg(model, loop, 1.0)
+    >>> split = with_split(ctrl, split_filter(10.0, fs=fs))
+    >>> out = lq.analysis.split_analysis(split, model, loop, 1.0, slow=lq.Actuator.ideal(),
+    ...                                  fast=lq.Actuator.ideal())
+    >>> bool(abs(out.residual_variance[0] / lq.residual_variance(ctrl, model, loop, 1.0)[0]
+    ...          - 1) < 1e-9)
+    True
+    """
+    require_disturbance(disturbance)
+    cl, Ca, Da = _stroke_rows(controller, slow, fast, loop)
+    m = cl.n_modes
+    if disturbance.n_modes != m:
+        raise LqgDesignError(f"controller has {m} channel(s), the disturbance "
+                             f"{disturbance.n_modes}")
+    nv = v.per_mode("noise_var", noise_var, m, allow_zero=True)
+    correction = split_correction(controller, slow=slow, fast=fast)
+    if not cl.stable:
+        inf = np.full(m, np.inf)
+        return SplitAnalysis(correction, inf, np.full((m, 2), np.inf), [], False)
+    var = _output_variance(cl, np.vstack([cl.C[:m], Ca]), np.vstack([cl.D[:m], Da]),
+                           disturbance, nv)
+    strokes = np.sqrt(var[m:]).reshape(m, 2)
+    marg = loop_margins(correction, loop) if is_decoupled(correction) else []
+    return SplitAnalysis(correction, var[:m], strokes, marg, True)
+
+
+def stroke_psd(controller, disturbance, loop: Loop, noise_var, *, slow, fast,
+               freqs=None) -> np.ndarray:
+    """One-sided PSDs of the actuator positions, shape (n_freqs, n_modes, 2), units^2/Hz.
+
+    Column 0 of the last axis is the slow actuator, 1 the fast one; the residual's PSD is
+    ``residual_psd(split_correction(controller, ...), ...)``.
+
+    Parameters
+    ----------
+    controller : control.StateSpace
+        A split controller (:func:`lqgdesign.controllers.with_split`).
+    disturbance : DisturbanceModel or Psd
+        Evaluated at ``freqs`` for a model; a Psd is used on its own grid.
+    loop : Loop
+        Rate, delay and true optical-gain mismatch.
+    noise_var : float or (n_modes,) array
+        Variance of the measurement noise (>= 0).
+    slow : Actuator
+        The slow actuator.
+    fast : Actuator
+        The fast actuator.
+    freqs : (n_freqs,) array, optional
+        Frequencies in Hz in [0, fs/2]; required for a model, None for a Psd.
+    """
+    cl, Ca, Da = _stroke_rows(controller, slow, fast, loop)
+    out = _output_psd(cl, Ca, Da, disturbance, noise_var, freqs)
+    return out.reshape(out.shape[0], cl.n_modes, 2)

@@ -1,0 +1,245 @@
+"""The slow/fast split of the command (M5 slow tip-tilt mirror, M4 fast mirror).
+
+Split filter
+    A second-order all-pole low-pass of unit DC gain, run inside the controller::
+
+        alpha0 z_k + alpha1 z_{k-1} + alpha2 z_{k-2} = u_k,   alpha0 + alpha1 + alpha2 = 1,
+
+    ``F(z) = 1 / (alpha0 + alpha1 z^-1 + alpha2 z^-2)``. Its poles are those of the
+    continuous ``s^2 + 2 zeta w_n s + w_n^2`` mapped by ``z = exp(s / fs)``, and ``w_n`` is
+    solved (Brent) so that ``|F|`` is exactly ``1/sqrt(2)`` at the cut-off frequency.
+    Per mode the slow mirror receives ``u_slow = z_k = F u`` and the fast one
+    ``u_fast = u_k - z_k``, so ``u_slow + u_fast = u`` exactly.
+
+Compensated split
+    With a model ``G_s`` of the slow actuator, ``u_fast = u - G_s F u``: the fast path also
+    supplies what the slow mirror lags behind, and the total correction
+    ``G_s F u + u_fast`` is ``u`` whatever the cut-off (with an ideal fast mirror and an
+    exact model).
+
+Composition in RTC form (``split_rtc_form``)
+    With the controller ``s_k = A1 s_{k-1} + B1 y_k``, ``u_k = C1 s_k`` and the filter state
+    ``x_F,k = [z_k, z_{k-1}, u_k]`` per mode, the state ``[s_k; x_F,k]`` obeys::
+
+        z_k = (C1 A1 s_{k-1} + C1 B1 y_k - alpha1 z_{k-1} - alpha2 z_{k-2}) / alpha0
+
+        A3 = [[A1,           0  ],      B3 = [[B1          ],
+              [P C1 A1,      A_F]],           [P C1 B1     ]],
+        C3 = outputs [z_k; u_k - z_k] per mode,
+
+    with per mode ``P = [1/alpha0; 0; 1]`` (where ``u_k`` enters ``x_F``) and
+    ``A_F = [[-alpha1/alpha0, -alpha2/alpha0, 0], [1, 0, 0], [0, 0, 0]]``. Two remarks on
+    the form printed in the source of the method: its ``-alpha1, -alpha2`` hold only for
+    ``alpha0 = 1``, and the composed input matrix has one column per mode (the controller
+    has one input per mode), not two.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import control
+import numpy as np
+import scipy.linalg as sla
+import scipy.optimize as so
+
+from .. import _validate as v
+from ..actuator import Actuator
+from ..errors import LqgDesignError
+from ._base import controller_matrices
+
+__all__ = ["SplitFilter", "split_filter", "split_rtc_form", "with_split"]
+
+
+@dataclass(frozen=True, eq=False)
+class SplitFilter:
+    """The split filter of :func:`split_filter`.
+
+    Attributes
+    ----------
+    alpha : (3,) array
+        ``(alpha0, alpha1, alpha2)``, summing to 1 (unit DC gain).
+    cutoff : float
+        -3 dB frequency in Hz.
+    damping : float
+        Damping ratio of the continuous prototype.
+    fs : float
+        Frame rate in Hz.
+    lowpass : control.StateSpace
+        ``F(z)`` from ``u`` to ``z`` (states ``[z_{k-1}, z_{k-2}]``).
+    """
+
+    alpha: np.ndarray
+    cutoff: float
+    damping: float
+    fs: float
+    lowpass: control.StateSpace
+
+
+def split_filter(cutoff, *, fs, damping: float = 1 / math.sqrt(2)) -> SplitFilter:
+    """Second-order low-pass for the slow/fast split, -3 dB at ``cutoff`` (module docstring).
+
+    Parameters
+    ----------
+    cutoff : float
+        -3 dB frequency in Hz, in (0, fs/2).
+    fs : float
+        Frame rate in Hz (> 0).
+    damping : float
+        Damping ratio of the continuous prototype (> 0; ``1/sqrt(2)`` is Butterworth-like).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import lqgdesign as lq
+    >>> f = lq.controllers.split_filter(10.0, fs=500.0)
+    >>> bool(np.isclose(f.alpha.sum(), 1.0))
+    True
+    >>> gain = abs(f.lowpass(np.exp(2j * np.pi * 10.0 / 500.0)))
+    >>> print(f"{gain:.6f}")
+    0.707107
+    """
+    fs = v.positive("fs", fs)
+    fc = v.positive("cutoff", cutoff)
+    if fc >= fs / 2:
+        raise LqgDesignError(f"cutoff must be in (0, fs/2) = (0, {fs / 2:g}) Hz, got {fc:g}")
+    zeta = v.positive("damping", damping)
+    zc = np.exp(2j * np.pi * fc / fs)
+
+    def excess(log_wn):                       # |F(e^{j w_c})|^2 - 1/2
+        a = _alpha(math.exp(log_wn), zeta, fs)
+        return 1.0 / abs(a[0] + a[1] / zc + a[2] / zc**2) ** 2 - 0.5
+
+    lo = math.log(2 * math.pi * fc * 1e-3)
+    # the continuous poles stay within the Nyquist strip: w_n sqrt(1 - zeta^2) < pi fs
+    hi = math.log(math.pi * fs / math.sqrt(max(1 - zeta * zeta, 1e-12)) * 0.999)
+    grid = np.linspace(lo, hi, 400)
+    vals = np.array([excess(g) for g in grid])
+    up = np.flatnonzero((vals[:-1] < 0) & (vals[1:] >= 0))
+    if up.size == 0:
+        raise LqgDesignError(
+            f"cutoff {fc:g} Hz cannot be the -3 dB point of a second-order all-pole filter "
+            f"of damping {zeta:g} at fs = {fs:g} Hz: choose a lower cutoff")
+    i = up[0]
+    wn = math.exp(so.brentq(excess, grid[i], grid[i + 1], xtol=1e-14, rtol=1e-14))
+    alpha = _alpha(wn, zeta, fs)
+    a0, a1, a2 = alpha
+    lowpass = control.ss([[-a1 / a0, -a2 / a0], [1.0, 0.0]], [[1.0 / a0], [0.0]],
+                         [[-a1 / a0, -a2 / a0]], [[1.0 / a0]], 1.0 / fs,
+                         inputs=["u"], outputs=["z"], name="split_lowpass")
+    alpha.setflags(write=False)
+    return SplitFilter(alpha, fc, zeta, fs, lowpass)
+
+
+def _alpha(wn, zeta, fs):
+    """``alpha`` of the filter whose poles are ``exp(s / fs)``, s the prototype's poles."""
+    s = np.roots([1.0, 2 * zeta * wn, wn * wn]).astype(complex)
+    p = np.exp(s / fs)
+    c = np.real(np.array([1.0, -(p[0] + p[1]), p[0] * p[1]]))
+    # sum(c) = (1 - p1)(1 - p2), with expm1: no cancellation at low cut-offs
+    return c / np.real(np.expm1(s[0] / fs) * np.expm1(s[1] / fs))
+
+
+def _require_split(split) -> SplitFilter:
+    if not isinstance(split, SplitFilter):
+        raise LqgDesignError(
+            f"split must be a SplitFilter (lqgdesign.controllers.split_filter), got "
+            f"{type(split).__name__}")
+    return split
+
+
+def _post_filter(split: SplitFilter, compensate: Actuator | None):
+    """Per mode, ``(A, B, C, D)`` from ``u`` to ``[u_slow, u_fast]``."""
+    F = split.lowpass
+    Af, Bf, Cf, Df = (np.asarray(getattr(F, k), dtype=float) for k in "ABCD")
+    if compensate is None:
+        return Af, Bf, np.vstack([Cf, -Cf]), np.vstack([Df, 1.0 - Df])
+    G = compensate.discrete(fs=split.fs)
+    Ag, Bg, Cg, Dg = (np.asarray(getattr(G, k), dtype=float) for k in "ABCD")
+    nf, ng = Af.shape[0], Ag.shape[0]
+    Bg, Cg = Bg.reshape(ng, 1), Cg.reshape(1, ng)
+    A = np.block([[Af, np.zeros((nf, ng))], [Bg @ Cf, Ag]])
+    B = np.vstack([Bf, Bg @ Df])
+    # slow: z = Cf xf + Df u; fast: u - (Cg xg + Dg z)
+    C = np.block([[Cf, np.zeros((1, ng))], [-Dg @ Cf, -Cg]])
+    D = np.vstack([Df, 1.0 - Dg @ Df])
+    return A, B, C, D
+
+
+def with_split(controller, split, *, compensate=None) -> control.StateSpace:
+    """The controller followed by the split: from ``y`` to ``[u_slow, u_fast]`` per mode.
+
+    Outputs are ordered per mode, ``u_slow[0], u_fast[0], u_slow[1], u_fast[1], ..``, and
+    named so; states are the controller's, then the filter's (and the actuator model's)
+    per mode. ``u_slow = F u``; ``u_fast = u - F u``, or ``u - G_s F u`` with
+    ``compensate`` (see the module docstring).
+
+    Parameters
+    ----------
+    controller : control.StateSpace
+        Any controller from ``y`` to ``u`` (one output per mode) at the filter's rate.
+    split : SplitFilter
+        From :func:`split_filter`.
+    compensate : Actuator, optional
+        Model of the slow actuator for the compensated split; None for the plain split.
+    """
+    split = _require_split(split)
+    if compensate is not None and not isinstance(compensate, Actuator):
+        raise LqgDesignError(
+            f"compensate must be an lqgdesign.Actuator (the slow mirror's model) or None, "
+            f"got {type(compensate).__name__}")
+    A, B, C, D = controller_matrices(controller, fs=split.fs)
+    m = D.shape[0]
+    pa, pb, pc, pd = _post_filter(split, compensate)
+    Ap, Bp = sla.block_diag(*[pa] * m), sla.block_diag(*[pb] * m)
+    Cp, Dp = sla.block_diag(*[pc] * m), sla.block_diag(*[pd] * m)
+    n, npf = A.shape[0], Ap.shape[0]
+    As = np.block([[A, np.zeros((n, npf))], [Bp @ C, Ap]])
+    Bs = np.vstack([B, Bp @ D])
+    Cs = np.hstack([Dp @ C, Cp])
+    Ds = Dp @ D
+    return control.ss(As, Bs, Cs, Ds, 1.0 / split.fs, inputs=[f"y[{i}]" for i in range(m)],
+                      outputs=_output_names(m), name="split_controller")
+
+
+def _output_names(n_modes: int) -> list[str]:
+    """``["u_slow[0]", "u_fast[0]", ...]``: the outputs of a split controller."""
+    return [f"u_{kind}[{i}]" for i in range(n_modes) for kind in ("slow", "fast")]
+
+
+def split_rtc_form(A1, B1, C1, split):
+    """The RTC form ``(A3, B3, C3)`` of a controller's RTC form followed by the split.
+
+    ``S_k = A3 S_{k-1} + B3 y_k``, ``[u_slow; u_fast] = C3 S_k`` (outputs per mode as in
+    :func:`with_split`), with ``S_k = [s_k; x_F,k]`` and ``x_F,k = [z_k, z_{k-1}, u_k]``
+    per mode (the module docstring gives the blocks).
+
+    Parameters
+    ----------
+    A1 : (n, n) array
+        RTC state matrix of the controller.
+    B1 : (n, m) array
+        RTC input matrix.
+    C1 : (m, n) array
+        RTC output matrix.
+    split : SplitFilter
+        From :func:`split_filter`.
+    """
+    split = _require_split(split)
+    A1, B1, C1 = v.matrix("A1", A1), v.matrix("B1", B1), v.matrix("C1", C1)
+    n = A1.shape[0]
+    if A1.shape != (n, n) or B1.shape[0] != n or C1.shape[1] != n or B1.shape[1] != C1.shape[0]:
+        raise LqgDesignError(
+            f"A1 must be square, B1 (n, m) and C1 (m, n) with n = {n}: got {A1.shape}, "
+            f"{B1.shape}, {C1.shape}")
+    m = C1.shape[0]
+    a0, a1, a2 = split.alpha
+    P = np.kron(np.eye(m), np.array([[1.0 / a0], [0.0], [1.0]]))          # (3m, m)
+    AF = np.kron(np.eye(m), np.array([[-a1 / a0, -a2 / a0, 0.0], [1.0, 0.0, 0.0],
+                                      [0.0, 0.0, 0.0]]))
+    A3 = np.block([[A1, np.zeros((n, 3 * m))], [P @ C1 @ A1, AF]])
+    B3 = np.vstack([B1, P @ C1 @ B1])
+    C3 = np.hstack([np.zeros((2 * m, n)),
+                    np.kron(np.eye(m), np.array([[1.0, 0.0, 0.0], [-1.0, 0.0, 1.0]]))])
+    return A3, B3, C3
