@@ -282,3 +282,13 @@ def test_two_actuator_bad_input():
         lq.simulate_split(split, np.full(500, np.nan), LOOP, 1.0, slow=IDEAL, fast=IDEAL)
     with pytest.raises(lq.LqgDesignError, match="dt"):
         lq.simulate_split(split, d, lq.Loop(1000.0), 1.0, slow=IDEAL, fast=IDEAL)
+
+
+def test_command_variance_against_a_long_simulation():
+    ctrl, model = _lqg(), _model()
+    want = lq.analysis.command_variance(ctrl, model, LOOP, 1.0)[0]
+    run = lq.simulate(ctrl, model.simulate(200_000, seed=10)[:, 0], LOOP, 1.0, seed=11)
+    # the 1 Hz component of the command has ~1000 correlation times in 400 s: about 5 %
+    assert np.var(run.command) == pytest.approx(want, rel=0.08)
+    # an unstable loop (gain 2 at delay 2) has no stationary command
+    assert lq.analysis.command_variance(lq.integrator(2.0, fs=FS), model, LOOP, 1.0)[0] == np.inf

@@ -16,10 +16,11 @@ from ._transfer import (
     rejection_system,
     residual_psd,
 )
-from ._variance import minimum_variance, residual_variance
+from ._variance import command_variance, minimum_variance, residual_variance
 
 __all__ = [
     "ClosedLoop", "Margins", "OgSweep", "SplitAnalysis", "closed_loop", "closed_loop_matrices",
+    "command_variance",
     "controller_response", "frequency_grid", "is_stable", "margins", "minimum_variance",
     "noise_system", "noise_transfer", "og_bound", "og_crb", "og_sweep", "open_loop",
     "open_loop_system", "rejection", "rejection_system", "replay_variance", "residual_psd",

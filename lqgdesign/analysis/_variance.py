@@ -31,7 +31,7 @@ from ..loop import Loop, require_loop
 from ..models import DisturbanceModel, require_disturbance
 from ._closed_loop import closed_loop_matrices
 
-__all__ = ["minimum_variance", "residual_variance"]
+__all__ = ["command_variance", "minimum_variance", "residual_variance"]
 
 
 def residual_variance(controller, disturbance, loop: Loop, noise_var) -> np.ndarray:
@@ -72,6 +72,32 @@ def residual_variance(controller, disturbance, loop: Loop, noise_var) -> np.ndar
     if not cl.stable:
         return np.full(m, np.inf)
     return _output_variance(cl, cl.C[:m], cl.D[:m], disturbance, nv)
+
+
+def command_variance(controller, disturbance, loop: Loop, noise_var) -> np.ndarray:
+    """Exact stationary variance of the command ``u`` per mode (the stroke of an ideal
+    actuator), shape (n_modes,); ``inf`` if the loop is unstable.
+
+    Parameters
+    ----------
+    controller : control.StateSpace
+        Discrete controller from ``y`` to ``u`` at the loop rate.
+    disturbance : DisturbanceModel or Psd
+        The disturbance on the controller's modes.
+    loop : Loop
+        Rate, delay and true optical-gain mismatch.
+    noise_var : float or (n_modes,) array
+        Variance of the measurement noise ``w`` (>= 0).
+    """
+    m = _n_modes(disturbance)
+    nv = v.per_mode("noise_var", noise_var, m, allow_zero=True)
+    _check_rate(disturbance, loop)
+    cl = closed_loop_matrices(controller, loop)
+    if cl.n_modes != m:
+        raise LqgDesignError(f"controller has {cl.n_modes} channel(s), the disturbance {m}")
+    if not cl.stable:
+        return np.full(m, np.inf)
+    return _output_variance(cl, cl.C[m:2 * m], cl.D[m:2 * m], disturbance, nv)
 
 
 def _output_variance(cl, C, D, disturbance, nv) -> np.ndarray:

@@ -1,4 +1,5 @@
-"""Identification of POL disturbance models: AR, subspace, refinement, noise, diagnostics.
+"""Identification of POL disturbance models: AR, subspace, refinement, noise, diagnostics;
+and of the loop's hardware: the optical gain (probe) and a mirror's bandwidth (sine test).
 
 The identification functions work from the POL measurement sequence ``pol``
 (disturbance plus white measurement noise, shape (n_steps,) or (n_steps, n_modes)),
@@ -27,6 +28,15 @@ from ._optical_gain import OpticalGainEstimate, optical_gain
 from ._order import SELECT_ORDER_HOLDOUT, OrderSelectionResult, select_order
 from ._refine import REFINE_HOLDOUT, RefineResult, refine
 from ._result import IdentificationResult
+from ._sine_test import (
+    MAX_AXIS_MISMATCH,
+    MIN_PERIODS,
+    MIN_SNR,
+    SINE_TEST_MODELS,
+    SineTest,
+    simulate_sine_test,
+    sine_test,
+)
 from ._stabilize import (
     MAX_RADIUS,
     IdentificationWarning,
@@ -42,12 +52,13 @@ from ._subspace import (
 )
 
 __all__ = [
-    "AR_METHODS", "MAX_RADIUS", "NOISE_MIN_STEPS", "REFINE_HOLDOUT",
-    "SELECT_ORDER_HOLDOUT", "WEIGHTINGS", "ArResult", "OpticalGainEstimate",
+    "AR_METHODS", "MAX_AXIS_MISMATCH", "MAX_RADIUS", "MIN_PERIODS", "MIN_SNR",
+    "NOISE_MIN_STEPS", "REFINE_HOLDOUT", "SELECT_ORDER_HOLDOUT", "SINE_TEST_MODELS",
+    "WEIGHTINGS", "ArResult", "OpticalGainEstimate", "SineTest",
     "IdentificationResult", "IdentificationWarning", "LjungBox", "NoiseRemovalResult",
     "OrderSelectionResult", "RefineResult", "StabilityCorrection", "SubspaceResult", "aic",
     "ar", "bic", "count_params", "default_horizon", "innovations", "ljung_box",
     "noise_variance", "optical_gain", "prediction_error", "refine", "remove_noise",
-    "select_order",
+    "select_order", "simulate_sine_test", "sine_test",
     "stabilize_roots", "stable_least_squares", "subspace", "subspace_singular_values",
 ]
