@@ -13,8 +13,6 @@ the current folder). ``--quick``: one MICADO case.
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import os
 import sys
 import warnings
@@ -23,8 +21,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 import lqgdesign as lq
-from lqgdesign._files import atomic_write
-from lqgdesign.report import save_figure
+from lqgdesign.report import save_csv, save_figure
 
 MICADO_OGS = (0.5, 0.7, 1.0, 1.4, 2.0)
 BENCH_OGS = (0.3, 0.5, 1.0, 2.0, 3.0)
@@ -109,12 +106,7 @@ def main(argv=None) -> int:
     rows = run(args.quick)
     os.makedirs(args.output, exist_ok=True)
     path = os.path.join(args.output, "og_mismatch.csv")
-
-    text = io.StringIO()
-    writer = csv.writer(text)
-    writer.writerow(["case", "controller", "og", "rms_mas", "stable"])
-    writer.writerows(rows)
-    atomic_write(path, lambda f: f.write(text.getvalue().encode()))   # never half written
+    save_csv(rows, path, header=["case", "controller", "og", "rms_mas", "stable"])
     save_figure(figure(rows), os.path.join(args.output, "og_mismatch.png"), dpi=110)
     for case in dict.fromkeys(r[0] for r in rows):
         print(case)

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.optimize as so
+from scipy.ndimage import uniform_filter1d
 
 from .. import _validate as v
 from .._linalg import spectral_radius
@@ -192,7 +193,8 @@ def _circle(f, c, fs, amp):
         x = c[:, axis]
         beta = np.linalg.lstsq(X, x, rcond=None)[0]
         s0 = 1.4826 * np.median(np.abs(x - X @ beta)) or 1e-12 * (np.abs(x).max() + 1e-300)
-        res = so.least_squares(lambda b: (X @ b - x) / s0, beta, loss="soft_l1", f_scale=2.0)
+        res = so.least_squares(lambda b, x=x, s0=s0: (X @ b - x) / s0, beta, loss="soft_l1",
+                               f_scale=2.0)
         r = x - X @ res.x
         coef.append(res.x[:2])
         scale.append(1.4826 * np.median(np.abs(r)))
@@ -274,9 +276,7 @@ def simulate_sine_test(actuator, freqs, *, fs, amplitude, periods: float = 20.0,
             _lsim_siso(g, cmd[:, j])) for j in range(2)])[lead:]
         if sd > 0:
             walk = np.cumsum(gen.standard_normal((n, 2)), axis=0)
-            width = max(1, n // 10)
-            walk = np.apply_along_axis(lambda x: np.convolve(x, np.ones(width) / width,
-                                                             mode="same"), 0, walk)
+            walk = uniform_filter1d(walk, size=max(1, n // 10), axis=0, mode="nearest")
             walk -= walk.mean(axis=0)
             pos = pos + walk / max(walk.std(), 1e-300) * sd * amp
         pos = pos + gen.standard_normal((n, 2)) * sn * amp

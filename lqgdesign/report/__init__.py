@@ -3,7 +3,7 @@
 from ._loop_figures import rejection_and_psd_figure
 from ._og_figures import og_sweep_figure
 from ._psd_figures import cumulative_psds, micado_psd_figure, psd_comparison_figure
-from ._save import save_figure
+from ._save import save_csv, save_figure
 
 __all__ = ["cumulative_psds", "micado_psd_figure", "og_sweep_figure", "psd_comparison_figure",
-           "rejection_and_psd_figure", "save_figure"]
+           "rejection_and_psd_figure", "save_csv", "save_figure"]
