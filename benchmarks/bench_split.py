@@ -150,7 +150,7 @@ def sine_tests():
                                                   noise=0.02, drift=0.1, outliers=0.01,
                                                   lost=lost, seed=seed)
             fits.append(lq.identify.sine_test(freqs, data, fs=FS, amplitude=10.0)
-                        .fit("first-order").bandwidth)
+                        .fit(model="first-order").bandwidth)
         fits = np.array(fits)
         print(f"{bw:7g} {fits.mean():11.3f} {np.max(np.abs(fits / bw - 1)):11.2%} "
               f"{time.perf_counter() - t0:6.1f}")

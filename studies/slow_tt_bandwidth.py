@@ -43,7 +43,7 @@ def main(argv=None) -> int:
                                           noise=0.02, drift=0.1, outliers=0.01, lost=LOST,
                                           seed=0)
     st = lq.identify.sine_test(FREQS, data, fs=FS, amplitude=AMPLITUDE)
-    first, second = st.fit("first-order"), st.fit("second-order")
+    first, second = st.fit(model="first-order"), st.fit(model="second-order")
     true_gain = np.abs(truth.response(FREQS, fs=FS))
     print(f"true bandwidth {truth.bandwidth:g} Hz; fitted first order {first.bandwidth:.3f} Hz "
           f"({first.bandwidth / truth.bandwidth - 1:+.2%}), second order "

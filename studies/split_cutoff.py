@@ -39,7 +39,7 @@ def sine_test_mirror():
     freqs = np.geomspace(0.5, 60.0, 15)
     data = lq.identify.simulate_sine_test(lq.Actuator(10.0), freqs, fs=FS, amplitude=10.0,
                                           noise=0.02, drift=0.1, lost=(2, 6, 10), seed=0)
-    return lq.identify.sine_test(freqs, data, fs=FS, amplitude=10.0).fit("first-order")
+    return lq.identify.sine_test(freqs, data, fs=FS, amplitude=10.0).fit(model="first-order")
 
 
 def loops(slow):

@@ -21,7 +21,7 @@ def test_noise_free_circles_are_the_actuator_response(actuator):
     np.testing.assert_allclose(st.diameter, 2 * 3.0 * np.abs(G), rtol=1e-6)
     np.testing.assert_allclose(np.exp(1j * st.phase), np.exp(1j * np.angle(G)), atol=1e-6)
     model = "first-order" if actuator.order == 1 else "second-order"
-    fit = st.fit(model)
+    fit = st.fit(model=model)
     assert fit.bandwidth == pytest.approx(actuator.bandwidth, rel=1e-6)
     if actuator.order == 2:
         assert fit.damping == pytest.approx(actuator.damping, rel=1e-5)
@@ -38,7 +38,7 @@ def test_bandwidth_within_5_percent_with_noise_drift_outliers_and_lost_tests(ban
         st = sine_test(FREQS, data, fs=FS, amplitude=10.0)
         assert not st.usable[lost].any()
         assert all("lost" in st.reason[i] for i in lost)
-        assert st.fit("first-order").bandwidth == pytest.approx(bandwidth, rel=0.05)
+        assert st.fit(model="first-order").bandwidth == pytest.approx(bandwidth, rel=0.05)
 
 
 def test_reported_standard_error_matches_the_scatter():
@@ -88,9 +88,9 @@ def test_sine_test_bad_input():
         sine_test([2.0, -4.0], data, fs=FS, amplitude=1.0)
     st = sine_test([2.0, 4.0], data, fs=FS, amplitude=1.0)
     with pytest.raises(lq.LqgDesignError, match="model"):
-        st.fit("third-order")
+        st.fit(model="third-order")
     with pytest.raises(lq.LqgDesignError, match="at least 3"):
-        st.fit("second-order")
+        st.fit(model="second-order")
     with pytest.raises(lq.LqgDesignError, match="actuator"):
         simulate_sine_test(10.0, [2.0], fs=FS, amplitude=1.0)
     with pytest.raises(lq.LqgDesignError, match="outliers"):

@@ -91,7 +91,7 @@ class SineTest:
         """Boolean mask of the frequencies with a fitted circle."""
         return np.isfinite(self.diameter)
 
-    def fit(self, model: str = "first-order") -> Actuator:
+    def fit(self, *, model: str = "first-order") -> Actuator:
         """The actuator whose ``|G(f)|`` best fits the measured gains (module docstring).
 
         Parameters
