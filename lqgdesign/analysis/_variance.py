@@ -62,16 +62,7 @@ def residual_variance(controller, disturbance, loop: Loop, noise_var) -> np.ndar
     >>> print(f"{var[0]:.6f}")
     1.600000
     """
-    m = _n_modes(disturbance)
-    nv = v.per_mode("noise_var", noise_var, m, allow_zero=True)
-    _check_rate(disturbance, loop)
-    cl = closed_loop_matrices(controller, loop)
-    if cl.n_modes != m:
-        raise LqgDesignError(
-            f"controller has {cl.n_modes} channel(s), the disturbance {m}")
-    if not cl.stable:
-        return np.full(m, np.inf)
-    return _output_variance(cl, cl.C[:m], cl.D[:m], disturbance, nv)
+    return _signal_variance(controller, disturbance, loop, noise_var, 0)
 
 
 def command_variance(controller, disturbance, loop: Loop, noise_var) -> np.ndarray:
@@ -89,6 +80,11 @@ def command_variance(controller, disturbance, loop: Loop, noise_var) -> np.ndarr
     noise_var : float or (n_modes,) array
         Variance of the measurement noise ``w`` (>= 0).
     """
+    return _signal_variance(controller, disturbance, loop, noise_var, 1)
+
+
+def _signal_variance(controller, disturbance, loop, noise_var, group) -> np.ndarray:
+    """Variance of the closed loop's output group ``group`` (0: ``r``, 1: ``u``)."""
     m = _n_modes(disturbance)
     nv = v.per_mode("noise_var", noise_var, m, allow_zero=True)
     _check_rate(disturbance, loop)
@@ -97,7 +93,8 @@ def command_variance(controller, disturbance, loop: Loop, noise_var) -> np.ndarr
         raise LqgDesignError(f"controller has {cl.n_modes} channel(s), the disturbance {m}")
     if not cl.stable:
         return np.full(m, np.inf)
-    return _output_variance(cl, cl.C[m:2 * m], cl.D[m:2 * m], disturbance, nv)
+    rows = slice(group * m, (group + 1) * m)
+    return _output_variance(cl, cl.C[rows], cl.D[rows], disturbance, nv)
 
 
 def _output_variance(cl, C, D, disturbance, nv) -> np.ndarray:
