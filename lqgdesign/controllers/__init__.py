@@ -2,11 +2,12 @@
 (and the slow/fast split of the command)."""
 
 from ._base import controller_matrices, is_decoupled
+from ._hybrid import hybrid
 from ._integrator import integrator
 from ._lqg import KalmanPredictor, kalman_predictor, lqg, lqg_from_predictor
 from ._rtc import from_rtc_form, to_rtc_form
 from ._split import SplitFilter, split_filter, split_rtc_form, with_split
 
 __all__ = ["KalmanPredictor", "SplitFilter", "controller_matrices", "from_rtc_form",
-           "integrator", "is_decoupled", "kalman_predictor", "lqg", "lqg_from_predictor",
+           "hybrid", "integrator", "is_decoupled", "kalman_predictor", "lqg", "lqg_from_predictor",
            "split_filter", "split_rtc_form", "to_rtc_form", "with_split"]

@@ -1,0 +1,83 @@
+"""The hybrid controller: block-diagonal, and every part of the toolbox takes it."""
+
+import numpy as np
+import pytest
+
+import lqgdesign as lq
+from lqgdesign.controllers import from_rtc_form, hybrid, split_filter, to_rtc_form, with_split
+
+FS = 500.0
+LOOP = lq.Loop(FS, delay=2)
+V = lq.DisturbanceModel.vibration
+
+
+def _parts():
+    tt = V(2.0, 0.3, 10.0, fs=FS) + V(45.0, 0.01, 2.0, fs=FS)
+    tip_tilt = lq.DisturbanceModel.stack([tt, V(1.0, 0.5, 8.0, fs=FS)])
+    rest = lq.DisturbanceModel.stack([V(0.8, 0.7, 5.0, fs=FS), V(0.6, 0.7, 3.0, fs=FS),
+                                      V(0.5, 0.7, 2.0, fs=FS)])
+    lqg_tt = lq.lqg(tip_tilt, LOOP, [1.0, 1.0])
+    integ = lq.integrator([0.4, 0.35, 0.3], fs=FS, leak=[0.99, 0.995, 1.0])
+    return tip_tilt, rest, lqg_tt, integ
+
+
+def test_hybrid_is_its_blocks_side_by_side():
+    tip_tilt, rest, lqg_tt, integ = _parts()
+    ctrl = hybrid([lqg_tt, integ])
+    model = lq.DisturbanceModel.stack([tip_tilt, rest])
+    nv = np.array([1.0, 1.0, 0.5, 0.5, 0.5])
+    want = np.concatenate([lq.residual_variance(lqg_tt, tip_tilt, LOOP, nv[:2]),
+                           lq.residual_variance(integ, rest, LOOP, nv[2:])])
+    np.testing.assert_allclose(lq.residual_variance(ctrl, model, LOOP, nv), want, rtol=1e-10)
+    d = model.simulate(3000, seed=1)
+    w = np.random.default_rng(2).standard_normal(d.shape) * np.sqrt(nv)
+    run = lq.simulate(ctrl, d, LOOP, noise=w)
+    a = lq.simulate(lqg_tt, d[:, :2], LOOP, noise=w[:, :2])
+    b = lq.simulate(integ, d[:, 2:], LOOP, noise=w[:, 2:])
+    np.testing.assert_allclose(run.residual, np.hstack([a.residual, b.residual]),
+                               atol=1e-10 * np.max(np.abs(d)))
+    # per-mode margins of a decoupled hybrid are its blocks' margins
+    margins = lq.margins(integ, LOOP)
+    got = lq.margins(hybrid([lq.integrator(0.5, fs=FS), integ]), LOOP)[1:]
+    for x, y in zip(got, margins, strict=True):
+        assert x.og_range == pytest.approx(y.og_range, rel=1e-9, nan_ok=True)
+        assert x.phase_margin_deg == pytest.approx(y.phase_margin_deg, rel=1e-9)
+
+
+def test_hybrid_in_rtc_form_and_with_the_split():
+    _, _, lqg_tt, integ = _parts()
+    ctrl = hybrid([lqg_tt, integ])
+    z = np.exp(2j * np.pi * np.array([0.3, 12.0, 110.0]) / FS)
+    back = from_rtc_form(*to_rtc_form(ctrl), fs=FS)
+    assert np.max(np.abs(back(z) - ctrl(z))) <= 1e-10 * np.max(np.abs(ctrl(z)))
+    split = with_split(ctrl, split_filter(10.0, fs=FS))
+    assert split.noutputs == 10
+    H = np.asarray(split(z))
+    np.testing.assert_allclose(H[0::2] + H[1::2], np.asarray(ctrl(z)), atol=1e-10)
+
+
+def test_hybrid_bad_input():
+    _, _, lqg_tt, integ = _parts()
+    with pytest.raises(lq.LqgDesignError, match="non-empty"):
+        hybrid([])
+    with pytest.raises(lq.LqgDesignError, match="non-empty"):
+        hybrid(integ)
+    with pytest.raises(lq.LqgDesignError, match=r"controllers\[1\]"):
+        hybrid([lqg_tt, 0.5])
+    with pytest.raises(lq.LqgDesignError, match="rate"):
+        hybrid([lqg_tt, lq.integrator(0.5, fs=1000.0)])
+    with pytest.raises(lq.LqgDesignError, match=r"controllers\[0\]"):
+        hybrid([with_split(integ, split_filter(10.0, fs=FS)), integ])
+
+
+def test_margins_of_one_mode_ignore_the_other_modes_states():
+    # a pure integrator on mode 2 has a pole at 1 that mode 0's loop neither drives nor
+    # sees: mode 0's margins are those of its own integrator (og range 1/g at delay 2)
+    ctrl = hybrid([lq.integrator(0.4, fs=FS, leak=0.99), lq.integrator([0.35, 0.3], fs=FS)])
+    for m, g, leak in zip(lq.margins(ctrl, LOOP), (0.4, 0.35, 0.3), (0.99, 1.0, 1.0),
+                          strict=True):
+        alone = lq.margins(lq.integrator(g, fs=FS, leak=leak), LOOP)[0]
+        assert m.stable and alone.stable
+        assert m.og_range == pytest.approx(alone.og_range, rel=1e-9)
+        assert m.phase_margin_deg == pytest.approx(alone.phase_margin_deg, rel=1e-9)
+    assert lq.margins(lq.integrator(0.5, fs=FS), LOOP)[0].og_range[1] == pytest.approx(2.0)
