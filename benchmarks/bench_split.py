@@ -122,18 +122,23 @@ def micado_split():
             nv, slow=lq.Actuator(10.0), fast=IDEAL).residual_variance[0] / unsplit
             for fc in cutoffs]
         print(f"{bw:11g} " + " ".join(f"{x:7.4f}" for x in row))
-    out = lq.analysis.split_analysis(with_split(ctrl, split_filter(10.0, fs=FS)), psd, LOOP,
-                                     nv, slow=lq.Actuator(10.0), fast=IDEAL)
-    sim = lq.simulate_split(with_split(ctrl, split_filter(10.0, fs=FS)), first.d[:, 0], LOOP,
-                            nv, slow=lq.Actuator(10.0), fast=IDEAL, seed=2)
     one = lq.simulate(ctrl, first.d[:, 0], LOOP, nv, seed=2)
-    print(f"10 Hz cut-off, 10 Hz slow mirror: fast stroke rms {out.stroke_rms[0, 1]:.3f} mas "
-          f"(unsplit {stroke0:.2f}, ratio {stroke0 / out.stroke_rms[0, 1]:.1f}, target >= 10); "
-          f"slow stroke rms {out.stroke_rms[0, 0]:.2f} mas")
-    print(f"  simulated 60 s: fast stroke rms {sim.stroke_rms()[0, 1]:.3f}, peak "
-          f"{sim.stroke_peak()[0, 1]:.3f} mas; slow rms {sim.stroke_rms()[0, 0]:.2f}, peak "
-          f"{sim.stroke_peak()[0, 0]:.2f}; unsplit command rms {np.std(one.command):.2f}, "
-          f"peak {np.max(np.abs(one.command)):.2f} mas")
+    warm = int(2 * FS)                      # peaks after the start-up transient
+    print(f"10 Hz cut-off, 10 Hz slow mirror (target: fast stroke rms >= 10 x below the "
+          f"unsplit {stroke0:.2f} mas; simulated 60 s, peaks after {warm} frames):")
+    print(f"{'split':>12} {'fast rms':>8} {'ratio':>6} {'slow rms':>8} {'sim fast rms':>12} "
+          f"{'fast peak':>9} {'slow peak':>9}")
+    for kind, comp in (("plain", None), ("compensated", lq.Actuator(10.0))):
+        sp = with_split(ctrl, split_filter(10.0, fs=FS), compensate=comp)
+        out = lq.analysis.split_analysis(sp, psd, LOOP, nv, slow=lq.Actuator(10.0), fast=IDEAL)
+        sim = lq.simulate_split(sp, first.d[:, 0], LOOP, nv, slow=lq.Actuator(10.0),
+                                fast=IDEAL, seed=2)
+        peak = np.max(np.abs(sim.position[warm:]), axis=0)
+        print(f"{kind:>12} {out.stroke_rms[0, 1]:8.3f} {stroke0 / out.stroke_rms[0, 1]:6.1f} "
+              f"{out.stroke_rms[0, 0]:8.2f} {sim.stroke_rms()[0, 1]:12.3f} {peak[1]:9.3f} "
+              f"{peak[0]:9.2f}")
+    print(f"{'unsplit':>12} {stroke0:8.3f} {1.0:6.1f} {0.0:8.2f} {np.std(one.command):12.3f} "
+          f"{np.max(np.abs(one.command[warm:])):9.3f} {0.0:9.2f}")
 
 
 def sine_tests():

@@ -70,7 +70,8 @@ class Actuator:
         if not bw > 0:
             raise LqgDesignError(f"bandwidth must be > 0 Hz (inf: ideal), got {self.bandwidth!r}")
         object.__setattr__(self, "bandwidth", bw)
-        if self.order not in ACTUATOR_ORDERS or isinstance(self.order, bool):
+        if (isinstance(self.order, bool) or not isinstance(self.order, (int, np.integer))
+                or self.order not in ACTUATOR_ORDERS):
             raise LqgDesignError(f"order must be one of {ACTUATOR_ORDERS}, got {self.order!r}")
         object.__setattr__(self, "damping", v.positive("damping", self.damping))
         if self.stroke is not None:
@@ -128,6 +129,10 @@ class Actuator:
             C, D = np.hstack([np.zeros((1, k)), np.ones((1, 1))]), np.zeros((1, 1))
         if A.size == 0:
             A, B, C = np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0))
+        if not all(np.all(np.isfinite(x)) for x in (A, B, C, D)):
+            raise LqgDesignError(
+                f"bandwidth {self.bandwidth:g} Hz is too large to discretise at fs = {fs:g} Hz; "
+                "use inf for an ideal actuator")
         return control.ss(A, B, C, D, 1.0 / fs, inputs=["u"], outputs=["a"], name="actuator")
 
     def response(self, freqs, *, fs) -> np.ndarray:

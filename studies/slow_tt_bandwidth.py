@@ -5,8 +5,8 @@ first-order slow mirror (default 10 Hz, the seed's bench finding) is sine-tested
 frequencies from 0.5 to 60 Hz (500 Hz camera, amplitude 10 mas, 20 periods each) with 2 %
 centroid noise, a slow drift of 10 % of the amplitude, 1 % outliers and a fifth of the
 frequencies lost (no circle). ``identify.sine_test`` fits the circles, ``SineTest.fit``
-the first- and second-order models. Then the LQG with the split at 10 Hz, for a slow
-mirror of the fitted bandwidth, on the MICADO atm+windshake+vibrations case (tip):
+the first- and second-order models. Then the LQG with the split at 10 Hz on the MICADO
+atm+windshake+vibrations case (tip), the compensated split using the fitted model:
 residual and each mirror's stroke, with and without the split. Writes
 ``slow_tt_bandwidth.csv`` (frequency, diameter, gain, its standard error, true gain,
 reason), ``slow_tt_split.csv`` and ``slow_tt_bandwidth.png`` to DIR (default: here).
@@ -55,9 +55,9 @@ def main(argv=None) -> int:
     save_csv(zip(FREQS, st.diameter, st.gain, st.gain_std, true_gain, st.reason, strict=True),
              os.path.join(args.output, "slow_tt_bandwidth.csv"),
              header=["freq_hz", "diameter_mas", "gain", "gain_std", "true_gain", "reason"])
-    rows = micado_split_rows(lq.Actuator(first.bandwidth), (10.0,))
-    print(f"MICADO atm+windshake+vibrations, tip, slow mirror {first.bandwidth:.2f} Hz, "
-          "ideal fast mirror:")
+    rows = micado_split_rows(truth, (10.0,), model=first)
+    print(f"MICADO atm+windshake+vibrations, tip, slow mirror {truth.bandwidth:g} Hz "
+          f"(compensation model: the fitted {first.bandwidth:.2f} Hz), ideal fast mirror:")
     print_rows(rows)
     save_csv(rows, os.path.join(args.output, "slow_tt_split.csv"), header=HEADER)
     save_figure(figure(st, truth, first, second),

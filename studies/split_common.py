@@ -14,9 +14,10 @@ HEADER = ["controller", "residual_rms_mas", "slow_rms_mas", "slow_peak_mas", "fa
           "fast_peak_mas"]
 
 
-def micado_split_rows(slow, cutoffs, *, seed=0):
+def micado_split_rows(slow, cutoffs, *, model=None, seed=0):
     """Rows of :data:`HEADER`: the unsplit LQG, then the plain and compensated split at each
-    cut-off (Hz).
+    cut-off (Hz). ``slow`` is the true slow mirror, ``model`` the one the compensated split
+    assumes (default ``slow``: an exact model).
 
     The LQG is ``design()``'s from 30 s of POL of an integrator loop; rms values are exact
     (on the scenario's PSD), peaks from 60 s of simulation after a 2 s warm-up. The fast
@@ -37,7 +38,7 @@ def micado_split_rows(slow, cutoffs, *, seed=0):
              np.max(np.abs(one.command[warm:])))]
     splits = [(f"LQG, {kind}split at {fc:g} Hz",
                with_split(ctrl, split_filter(fc, fs=fs), compensate=comp))
-              for fc in cutoffs for kind, comp in (("", None), ("compensated ", slow))]
+              for fc in cutoffs for kind, comp in (("", None), ("compensated ", model or slow))]
     for name, sp in splits:
         exact = lq.analysis.split_analysis(sp, psd, loop, nv, slow=slow, fast=ideal)
         run = lq.simulate_split(sp, rest, loop, nv, slow=slow, fast=ideal, seed=seed + 2)

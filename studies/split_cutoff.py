@@ -1,15 +1,15 @@
 """The seed's split cut-off figure: residual on sinusoidal tip-tilt, integrator with and
 without the M4/M5 split.
 
-Usage: ``python studies/split_cutoff.py [--output DIR]``. The slow mirror's bandwidth
-comes from a simulated sine test of a 10 Hz first-order mirror (as in
+Usage: ``python studies/split_cutoff.py [--output DIR]``. The slow mirror is first order at
+10 Hz; the compensated split uses the model that a simulated sine test of it finds (as in
 ``slow_tt_bandwidth.py``); the fast mirror is ideal. For sinusoidal tip-tilt of 1 mas
 amplitude at 0.5 to 60 Hz (500 Hz loop, delay 2, no noise), the residual rms of the
-integrator (gain 0.5) without split, with the plain split at 10 and 30 Hz cut-off, and
-with the compensated split at both: simulated over 20 s (the last 10 s), and checked
-against the exact steady state ``|E(f)| / sqrt(2)``. Then the LQG with the split at 10 and
-30 Hz on the MICADO atm+windshake+vibrations case: residual and stroke rms and peak per
-mirror. Writes ``split_cutoff.csv``, ``split_cutoff_micado.csv`` and ``split_cutoff.png``.
+integrator (gain 0.5) without split, with the plain split at 10 and 30 Hz cut-off, and with
+the compensated split at both: simulated over 20 s (the last 10 s), and checked against the
+exact steady state ``|E(f)| / sqrt(2)``. Then the LQG with the split at 10 and 30 Hz on the
+MICADO atm+windshake+vibrations case: residual and stroke rms and peak per mirror. Writes
+``split_cutoff.csv``, ``split_cutoff_micado.csv`` and ``split_cutoff.png``.
 """
 
 from __future__ import annotations
@@ -42,22 +42,23 @@ def sine_test_mirror():
     return lq.identify.sine_test(freqs, data, fs=FS, amplitude=10.0).fit(model="first-order")
 
 
-def loops(slow):
-    """(name, split controller or None) of the compared loops."""
+def loops(model):
+    """(name, controller) of the compared loops; ``model`` is the compensation's."""
     integ = lq.integrator(GAIN, fs=FS)
     out = [("integrator", integ)]
     for fc in CUTOFFS:
         out.append((f"split {fc:g} Hz", with_split(integ, split_filter(fc, fs=FS))))
         out.append((f"compensated split {fc:g} Hz",
-                    with_split(integ, split_filter(fc, fs=FS), compensate=slow)))
+                    with_split(integ, split_filter(fc, fs=FS), compensate=model)))
     return out
 
 
-def residuals(slow):
-    """Rows (loop, frequency, simulated rms, exact rms, stable)."""
+def residuals(slow, model):
+    """Rows (loop, frequency, simulated rms, exact rms, stable) with the true ``slow``
+    mirror and the compensation ``model``."""
     ideal, n, keep = lq.Actuator.ideal(), int(20 * FS), int(10 * FS)
     rows = []
-    for name, ctrl in loops(slow):
+    for name, ctrl in loops(model):
         corr = ctrl if ctrl.noutputs == 1 else lq.analysis.split_correction(ctrl, slow=slow,
                                                                             fast=ideal)
         stable = lq.analysis.is_stable(corr, LOOP)
@@ -76,7 +77,7 @@ def residuals(slow):
     return rows
 
 
-def figure(rows, slow) -> Figure:
+def figure(rows, slow, model) -> Figure:
     fig = Figure(figsize=(7.5, 4.5))
     ax = fig.add_subplot()
     for i, name in enumerate(dict.fromkeys(r[0] for r in rows)):
@@ -90,7 +91,7 @@ def figure(rows, slow) -> Figure:
     ax.set(xscale="log", yscale="log", xlabel="tip-tilt frequency (Hz)",
            ylabel="residual rms / disturbance amplitude",
            title=f"Integrator (gain {GAIN:g}) with the split; slow mirror "
-                 f"{slow.bandwidth:.2f} Hz (sine test)")
+                 f"{slow.bandwidth:g} Hz (sine test: {model.bandwidth:.2f} Hz)")
     ax.legend(fontsize=8)
     return fig
 
@@ -100,11 +101,11 @@ def main(argv=None) -> int:
     parser.add_argument("--output", default=".", help="folder for the CSV files and the PNG")
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore")
-    slow = sine_test_mirror()
-    rows = residuals(slow)
+    slow, model = lq.Actuator(10.0), sine_test_mirror()
+    rows = residuals(slow, model)
     worst = max(abs(r[2] / r[3] - 1) for r in rows if r[4])
-    print(f"slow mirror from the sine test: {slow.bandwidth:.3f} Hz (true 10 Hz); simulated "
-          f"against exact residual: largest relative difference {worst:.1e}")
+    print(f"slow mirror {slow.bandwidth:g} Hz, from the sine test: {model.bandwidth:.3f} Hz; "
+          f"simulated against exact residual: largest relative difference {worst:.1e}")
     names = list(dict.fromkeys(r[0] for r in rows))
     show = [0.5, 2.0, 5.0, 10.0, 20.0, 30.0, 60.0]
     idx = [int(np.argmin(abs(FREQS - f))) for f in show]
@@ -116,12 +117,12 @@ def main(argv=None) -> int:
     save_csv(rows, os.path.join(args.output, "split_cutoff.csv"),
                        header=["loop", "freq_hz", "residual_rms_sim", "residual_rms_exact",
                                "stable"])
-    micado = micado_split_rows(slow, CUTOFFS)
+    micado = micado_split_rows(slow, CUTOFFS, model=model)
     print("MICADO atm+windshake+vibrations, tip, LQG, ideal fast mirror:")
     print_rows(micado)
     save_csv(micado, os.path.join(args.output, "split_cutoff_micado.csv"),
                        header=HEADER)
-    save_figure(figure(rows, slow), os.path.join(args.output, "split_cutoff.png"),
+    save_figure(figure(rows, slow, model), os.path.join(args.output, "split_cutoff.png"),
                           dpi=110)
     print(f"wrote split_cutoff.csv, split_cutoff_micado.csv and split_cutoff.png to "
           f"{args.output}")

@@ -95,3 +95,18 @@ def test_sine_test_bad_input():
         simulate_sine_test(10.0, [2.0], fs=FS, amplitude=1.0)
     with pytest.raises(lq.LqgDesignError, match="outliers"):
         simulate_sine_test(lq.Actuator(10.0), [2.0], fs=FS, amplitude=1.0, outliers=0.6)
+
+
+def test_too_few_frames_give_no_circle():
+    # 4 good frames of 8 at 200 Hz: an exact fit with no residual, refused
+    data = simulate_sine_test(lq.Actuator(10.0), [200.0], fs=FS, amplitude=1.0, periods=3.2)
+    short = data[0][:8].copy()
+    short[::2] = np.nan
+    st = sine_test([200.0], [short], fs=FS, amplitude=1.0)
+    assert not st.usable[0] and "lost" in st.reason[0]
+    with pytest.raises(lq.LqgDesignError, match="lost"):
+        simulate_sine_test(lq.Actuator(10.0), [2.0, 3.0], fs=FS, amplitude=1.0, lost=[2])
+    with pytest.raises(lq.LqgDesignError, match="order"):
+        lq.Actuator(10.0, order=2.0)
+    with pytest.raises(lq.LqgDesignError, match="bandwidth"):
+        lq.Actuator(1e300).discrete(fs=FS)

@@ -292,3 +292,52 @@ def test_command_variance_against_a_long_simulation():
     assert np.var(run.command) == pytest.approx(want, rel=0.08)
     # an unstable loop (gain 2 at delay 2) has no stationary command
     assert lq.analysis.command_variance(lq.integrator(2.0, fs=FS), model, LOOP, 1.0)[0] == np.inf
+
+
+def test_frame_by_frame_route_agrees_with_the_linear_route():
+    # two modes, dynamic actuators with extra delay, og != 1, the compensated split: the
+    # frame-by-frame code (its own actuator recursions) against the one-LTI-system route
+    ctrl, loop = _lqg(2), lq.Loop(FS, delay=2, og=0.8)
+    slow, fast = lq.Actuator(8.0, delay=1), lq.Actuator(400.0, order=2, damping=0.6)
+    split = with_split(ctrl, split_filter(10.0, fs=FS), compensate=lq.Actuator(9.0))
+    corr = lq.analysis.split_correction(split, slow=slow, fast=fast)
+    assert lq.analysis.is_stable(corr, loop)          # diverging signals would prove little
+    d = lq.DisturbanceModel.stack([_model(), _model()]).simulate(3000, seed=12)
+    lin = lq.simulate_split(split, d, loop, 1.0, slow=slow, fast=fast, seed=13)
+    big = {"stroke": 1e9}
+    step = lq.simulate_split(split, d, loop, 1.0, seed=13,
+                             slow=lq.Actuator(8.0, delay=1, **big),
+                             fast=lq.Actuator(400.0, order=2, damping=0.6, **big))
+    scale = np.max(np.abs(d))
+    for name in ("residual", "correction", "measurement", "command", "position"):
+        np.testing.assert_allclose(getattr(step, name), getattr(lin, name), atol=1e-9 * scale,
+                                   err_msg=name)
+    np.testing.assert_allclose(lin.position.sum(axis=-1), lin.correction, atol=1e-10 * scale)
+
+
+def test_correction_agrees_with_python_control_interconnection():
+    ctrl = _lqg(2)
+    slow, fast = lq.Actuator(8.0, delay=1), lq.Actuator(150.0, order=2, damping=0.5)
+    split = with_split(ctrl, split_filter(10.0, fs=FS))
+    bank = control.append(*[a.discrete(fs=FS) for _ in range(2) for a in (slow, fast)])
+    total = control.ss([], [], [], np.kron(np.eye(2), np.ones((1, 2))), 1 / FS)
+    ref = control.series(split, bank, total)
+    got = lq.analysis.split_correction(split, slow=slow, fast=fast)
+    freqs = np.geomspace(0.01, 249.0, 50)
+    R = _response(ref, freqs)
+    assert np.max(np.abs(_response(got, freqs) - R)) <= 1e-10 * np.max(np.abs(R))
+
+
+def test_two_modes_with_distinct_actuators_are_two_one_mode_loops():
+    slow, fast = lq.Actuator(20.0), lq.Actuator(200.0, order=2, damping=0.4)
+    one = with_split(_lqg(1), split_filter(10.0, fs=FS))
+    two = with_split(_lqg(2), split_filter(10.0, fs=FS))
+    a = lq.analysis.split_analysis(one, _model(), LOOP, 1.0, slow=slow, fast=fast)
+    b = lq.analysis.split_analysis(two, lq.DisturbanceModel.stack([_model(), _model()]), LOOP,
+                                   1.0, slow=slow, fast=fast)
+    np.testing.assert_allclose(b.residual_variance, np.repeat(a.residual_variance, 2),
+                               rtol=1e-8)
+    np.testing.assert_allclose(b.stroke_rms, np.vstack([a.stroke_rms] * 2), rtol=1e-8)
+    with pytest.raises(lq.LqgDesignError, match="fs"):
+        lq.analysis.split_analysis(one, lq.DisturbanceModel.vibration(1.0, 0.5, 1.0, fs=1e3),
+                                   LOOP, 1.0, slow=slow, fast=fast)

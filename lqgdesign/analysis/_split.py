@@ -31,7 +31,7 @@ from ..models import require_disturbance
 from ._closed_loop import closed_loop_matrices
 from ._margins import margins as loop_margins
 from ._transfer import _output_psd
-from ._variance import _output_variance
+from ._variance import _check_rate, _output_variance
 
 __all__ = ["SplitAnalysis", "split_analysis", "split_correction", "stroke_psd"]
 
@@ -164,6 +164,7 @@ def split_analysis(controller, disturbance, loop: Loop, noise_var, *, slow,
     True
     """
     require_disturbance(disturbance)
+    _check_rate(disturbance, loop)
     cl, Ca, Da = _stroke_rows(controller, slow, fast, loop)
     m = cl.n_modes
     if disturbance.n_modes != m:
@@ -205,6 +206,7 @@ def stroke_psd(controller, disturbance, loop: Loop, noise_var, *, slow, fast,
     freqs : (n_freqs,) array, optional
         Frequencies in Hz in [0, fs/2]; required for a model, None for a Psd.
     """
+    _check_rate(require_disturbance(disturbance), loop)
     cl, Ca, Da = _stroke_rows(controller, slow, fast, loop)
     out = _output_psd(cl, Ca, Da, disturbance, noise_var, freqs)
     return out.reshape(out.shape[0], cl.n_modes, 2)

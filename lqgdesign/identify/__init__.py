@@ -30,6 +30,7 @@ from ._refine import REFINE_HOLDOUT, RefineResult, refine
 from ._result import IdentificationResult
 from ._sine_test import (
     MAX_AXIS_MISMATCH,
+    MIN_FRAMES,
     MIN_PERIODS,
     MIN_SNR,
     SINE_TEST_MODELS,
@@ -52,7 +53,7 @@ from ._subspace import (
 )
 
 __all__ = [
-    "AR_METHODS", "MAX_AXIS_MISMATCH", "MAX_RADIUS", "MIN_PERIODS", "MIN_SNR",
+    "AR_METHODS", "MAX_AXIS_MISMATCH", "MAX_RADIUS", "MIN_FRAMES", "MIN_PERIODS", "MIN_SNR",
     "NOISE_MIN_STEPS", "REFINE_HOLDOUT", "SELECT_ORDER_HOLDOUT", "SINE_TEST_MODELS",
     "WEIGHTINGS", "ArResult", "OpticalGainEstimate", "SineTest",
     "IdentificationResult", "IdentificationWarning", "LjungBox", "NoiseRemovalResult",

@@ -16,9 +16,10 @@ with a non-finite centre are dropped. Tip gives ``G = (b + j a) / A``, tilt
 error ``s sqrt(2 / N) / sqrt(2)`` (``s`` the robust residual scale, ``N`` frames). No
 circle is fitted (NaN, with the reason) when the record holds fewer than
 :data:`MIN_PERIODS` periods, ``f`` is not in (0, fs/2), fewer than half the frames
-have a centre, the radius is below :data:`MIN_SNR` standard errors, or the two axes
-disagree (amplitudes differing by more than :data:`MAX_AXIS_MISMATCH` relative, or
-phases by more than the same in radians): then the centre does not draw a circle.
+(or :data:`MIN_FRAMES`) have a centre, the radius is below :data:`MIN_SNR` standard
+errors, or the two axes disagree (amplitudes differing by more than
+:data:`MAX_AXIS_MISMATCH` relative, or phases by more than the same in radians): then
+the centre does not draw a circle.
 
 :meth:`SineTest.fit` fits ``log |G|`` of an :class:`lqgdesign.Actuator` (first or second
 order, the toolbox's ZOH model at ``fs``) to the measured gains, weighted by their
@@ -40,8 +41,8 @@ from .._linsim import lsim
 from ..actuator import Actuator
 from ..errors import LqgDesignError
 
-__all__ = ["MAX_AXIS_MISMATCH", "MIN_PERIODS", "MIN_SNR", "SINE_TEST_MODELS", "SineTest",
-           "simulate_sine_test", "sine_test"]
+__all__ = ["MAX_AXIS_MISMATCH", "MIN_FRAMES", "MIN_PERIODS", "MIN_SNR", "SINE_TEST_MODELS",
+           "SineTest", "simulate_sine_test", "sine_test"]
 
 #: fewest periods of the test frequency a record must hold
 MIN_PERIODS = 3
@@ -49,6 +50,8 @@ MIN_PERIODS = 3
 MIN_SNR = 5.0
 #: largest relative difference of the tip and tilt amplitudes (and phase difference, rad)
 MAX_AXIS_MISMATCH = 0.3
+#: fewest frames with a centre (twice the five parameters of the per-axis fit)
+MIN_FRAMES = 10
 #: models :meth:`SineTest.fit` can fit
 SINE_TEST_MODELS = ("first-order", "second-order")
 
@@ -182,7 +185,7 @@ def _circle(f, c, fs, amp):
         return f"record of {n / fs:.3g} s holds fewer than {MIN_PERIODS} periods", None
     t = np.arange(n) / fs
     good = np.all(np.isfinite(c), axis=1)
-    if good.sum() < n / 2:
+    if good.sum() < max(n / 2, MIN_FRAMES):
         return f"PSF centre lost in {n - good.sum()} of {n} frames", None
     t, c = t[good], c[good]
     wt = 2 * np.pi * f * t
@@ -197,7 +200,8 @@ def _circle(f, c, fs, amp):
                                f_scale=2.0)
         r = x - X @ res.x
         coef.append(res.x[:2])
-        scale.append(1.4826 * np.median(np.abs(r)))
+        # robust scale, corrected for the degrees of freedom of the fit
+        scale.append(1.4826 * np.median(np.abs(r)) * math.sqrt(r.size / (r.size - X.shape[1])))
     (a_x, b_x), (a_y, b_y) = coef
     g_tip, g_tilt = complex(b_x, a_x) / amp, complex(a_y, -b_y) / amp
     rad = (abs(g_tip) + abs(g_tilt)) / 2 * amp
@@ -260,6 +264,8 @@ def simulate_sine_test(actuator, freqs, *, fs, amplitude, periods: float = 20.0,
     if po >= 0.5:
         raise LqgDesignError(f"outliers must be in [0, 0.5), got {outliers!r}")
     lost = {v.integer("lost", i) for i in lost}
+    if lost and max(lost) >= f.size:
+        raise LqgDesignError(f"lost must hold test indices in [0, {f.size}), got {sorted(lost)}")
     gen = v.rng(seed)
     g = actuator.discrete(fs=fs)
     # the lead-in lets the actuator's slowest transient decay by e^-30
