@@ -24,6 +24,7 @@ from types import MappingProxyType
 import numpy as np
 
 from . import _validate as v
+from .analysis._strehl import tip_tilt_strehl
 from .disturbances._atmosphere import ELT_DIAMETER, Atmosphere, AtmosphericTilt, Profile
 from .disturbances._psd_series import fft_grid, grid_size, synthesize
 from .disturbances._vibrations import micado_vibrations, vibration_model
@@ -104,7 +105,7 @@ class Scenario:
 
     def tip_tilt_strehl(self, variance) -> np.ndarray:
         """Strehl ratio at ``psf_wavelength`` for a tip-tilt jitter of ``variance`` mas^2 per
-        axis: ``1 / (1 + (pi^2 / 2) sigma^2 / (lambda / D)^2)`` (design note).
+        axis: :func:`lqgdesign.analysis.tip_tilt_strehl` on this scenario's telescope.
 
         Parameters
         ----------
@@ -112,11 +113,8 @@ class Scenario:
             Residual tip-tilt variance per axis in mas^2, finite and >= 0 (e.g. the
             output of :func:`lqgdesign.residual_variance`); the result has its shape.
         """
-        var = np.asarray(variance, dtype=float)
-        if not np.all(np.isfinite(var)) or np.any(var < 0):
-            raise LqgDesignError(f"variance must be finite and >= 0, got {variance!r}")
-        lod = self.psf_wavelength / self.diameter * 180 / np.pi * 3600e3
-        return 1.0 / (1.0 + np.pi**2 / 2 * var / lod**2)
+        return tip_tilt_strehl(variance, wavelength=self.psf_wavelength,
+                               diameter=self.diameter)
 
 
 def micado(case: str = "atm+windshake+vibrations", *, magnitude=MICADO_MAGNITUDE, duration=10.0,
