@@ -63,7 +63,7 @@ def test_jitter_term_against_a_jittered_fft_psf(sigma_lod):
     blurred = np.real(np.fft.ifft2(np.fft.fft2(psf) * np.exp(-2 * np.pi**2 * sigma_lod**2 * F2)))
     sr = blurred.max() / psf.max()
     lam, D = 2.2e-6, 38.5
-    lod = lam / D * lq.analysis.MAS_PER_RAD
+    lod = lam / D * lq.disturbances.MAS_PER_RAD
     got = tip_tilt_strehl((sigma_lod * lod) ** 2, wavelength=lam, diameter=D)
     assert got == pytest.approx(sr, rel=1e-3 if sigma_lod <= 0.1 else 0.01)
 
@@ -78,7 +78,7 @@ def test_strehl_is_the_product_and_the_scenario_uses_it():
         marechal_strehl(100.0, wavelength=2.2e-6)
         * tip_tilt_strehl(4.0, wavelength=2.2e-6, diameter=38.5), rel=1e-15)
     # the design note's lambda/D: 11.8 mas at 2200 nm on 38.5 m
-    assert 2.2e-6 / 38.5 * lq.analysis.MAS_PER_RAD == pytest.approx(11.79, abs=0.01)
+    assert 2.2e-6 / 38.5 * lq.disturbances.MAS_PER_RAD == pytest.approx(11.79, abs=0.01)
 
 
 def test_bench_estimator():

@@ -8,7 +8,6 @@ from ._replay import replay_variance
 from ._split import SplitAnalysis, split_analysis, split_correction, stroke_psd
 from ._strehl import (
     BENCH_STREHL_SYSTEMATIC,
-    MAS_PER_RAD,
     PHASE_PLATE_TRANSMISSION,
     BenchStrehl,
     marechal_strehl,
@@ -30,7 +29,7 @@ from ._transfer import (
 from ._variance import command_variance, minimum_variance, residual_variance
 
 __all__ = [
-    "BENCH_STREHL_SYSTEMATIC", "MAS_PER_RAD", "PHASE_PLATE_TRANSMISSION", "BenchStrehl",
+    "BENCH_STREHL_SYSTEMATIC", "PHASE_PLATE_TRANSMISSION", "BenchStrehl",
     "ClosedLoop", "Margins", "OgSweep", "SplitAnalysis", "closed_loop", "closed_loop_matrices",
     "command_variance",
     "controller_response", "frequency_grid", "is_stable", "margins", "minimum_variance",

@@ -15,19 +15,16 @@ reported beside it.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from .. import _validate as v
+from ..disturbances import MAS_PER_RAD
 from ..errors import LqgDesignError
 
-__all__ = ["BENCH_STREHL_SYSTEMATIC", "MAS_PER_RAD", "PHASE_PLATE_TRANSMISSION", "BenchStrehl",
+__all__ = ["BENCH_STREHL_SYSTEMATIC", "PHASE_PLATE_TRANSMISSION", "BenchStrehl",
            "marechal_strehl", "strehl", "strehl_from_psf", "tip_tilt_strehl"]
-
-#: milliarcseconds per radian
-MAS_PER_RAD = 180.0 / math.pi * 3600e3
 #: transmission of the bench's two phase plates (design note)
 PHASE_PLATE_TRANSMISSION = 0.85
 #: systematic error (absolute) of the bench Strehl estimate, from the seed
