@@ -10,6 +10,7 @@ and the main job :mod:`~lqgdesign.demo`.
 
 from . import analysis, controllers, disturbances, identify, scenarios, telemetry, tune
 from ._simulate import SimulationResult, SplitSimulationResult, simulate, simulate_split
+from ._sweep import SweepError, sweep
 from .actuator import Actuator
 from .analysis import Margins, closed_loop, margins, minimum_variance, residual_variance
 from .controllers import (
@@ -33,9 +34,9 @@ __version__ = "0.1.0"
 __all__ = [
     "Actuator", "DataFileError", "Design", "DisturbanceModel", "InnovationForm",
     "KalmanPredictor", "Loop", "LqgDesignError", "Margins", "Psd", "RiccatiError",
-    "RiccatiSolution", "SimulationResult", "SineProbe", "SplitSimulationResult",
+    "RiccatiSolution", "SimulationResult", "SineProbe", "SplitSimulationResult", "SweepError",
     "Telemetry", "UnstableError", "analysis", "best_integrator_gain", "closed_loop",
     "controllers", "design", "disturbances", "from_rtc_form", "identify", "integrator",
     "kalman_predictor", "lqg", "margins", "minimum_variance", "residual_variance", "scenarios",
-    "simulate", "simulate_split", "telemetry", "to_rtc_form", "tune",
+    "simulate", "simulate_split", "sweep", "telemetry", "to_rtc_form", "tune",
 ]
