@@ -1,0 +1,275 @@
+"""Atmospheric Zernike modes beyond tip-tilt: variances and frozen-flow temporal PSDs.
+
+Modes are Noll's (R. J. Noll 1976, JOSA 66, 207): index ``j >= 2``, radial order ``n``,
+azimuthal order ``m``, ``Z_j = sqrt(n + 1) R_n^m(r)`` for ``m = 0`` and
+``sqrt(2 (n + 1)) R_n^m(r) cos(m theta)`` (even ``j``) or ``sin(m theta)`` (odd ``j``),
+unit rms on a circular pupil of diameter ``D`` (no central obstruction here; the tip-tilt
+model :class:`AtmosphericTilt` has one). Their Fourier transforms give the filter
+
+    |Q_j(k)|^2 = (n + 1) [2 J_{n+1}(pi D k) / (pi D k)]^2 A_j(theta_k),
+    A_j = 1 (m = 0),  2 cos^2(m theta_k) (even j),  2 sin^2(m theta_k) (odd j).
+
+Variance (phase, rad^2 at the wavelength of ``r0``), von Karman spectrum
+``W(k) = c r0^(-5/3) (k^2 + 1/L0^2)^(-11/6)``, ``c`` = :data:`VK_CONSTANT`::
+
+    sigma_j^2 = c (D / r0)^(5/3) int_0^inf 2 pi y (y^2 + (D/L0)^2)^(-11/6)
+                (n + 1) [2 J_{n+1}(pi y) / (pi y)]^2 dy,
+
+which for an infinite outer scale is Noll's closed form :func:`noll_variance`.
+
+Temporal PSD under frozen flow (J.-M. Conan, G. Rousset and P.-Y. Madec 1995, JOSA A 12,
+1559): a layer of speed ``v`` blowing at angle ``psi`` from the x (tip) axis, ``f = k_par v``,
+one-sided::
+
+    S_j(f) = c (D / r0)^(5/3) (D / v) [G_n(q) +- cos(2 m psi) H_nm(q)],   q = f D / v,
+    G_n(q)  = 4 int_0^inf (u + (D/L0)^2)^(-11/6) F_n(sqrt(u)) dx,
+    F_n(y)  = (n + 1) [2 J_{n+1}(pi y) / (pi y)]^2,
+    H_nm(q) = the same with the factor cos(2 m atan(x / q)),   u = q^2 + x^2,
+
+``+`` for even ``j``, ``-`` for odd ``j``, ``H = 0`` for ``m = 0`` (the ``sin 2m psi`` term
+is odd in ``x`` and vanishes); layers add with their Cn2 weights. ``G`` and ``H`` are
+integrated (trapezoid, nodes resolving the ``1/q`` scale and the Bessel oscillation) on
+``q`` in ``[1e-4, 100]`` at 160 points per decade (the single-layer notches need it:
+half-decade band powers are then within 0.7 % of a 320-point table, and within 2.2 % of
+:class:`AtmosphericTilt` for tip-tilt), interpolated log-log, and continued by power
+laws: above ``q = 100`` the Kolmogorov ``q^(-17/3)`` (Conan et al. 1995, all radial orders),
+its constant the mean over the last half-decade (the Bessel ripple averages out); below
+``1e-4`` the slope of the first two points (flat for a finite outer scale; ``q^(-2/3)`` for
+tip-tilt and flat above for an infinite one).
+
+Units: wavefront nm (phase times ``lambda_r0 / 2 pi``), PSDs one-sided in nm^2/Hz.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+from scipy.special import gamma, jv
+
+from .. import _validate as v
+from ..errors import LqgDesignError
+from ..models import Psd
+from ._atmosphere import ELT_DIAMETER, VK_CONSTANT, Atmosphere
+from ._psd_series import DEFAULT_GRID, fft_grid, sampled_psd
+
+__all__ = ["ModalAtmosphere", "noll_indices", "noll_variance"]
+
+_Q_LO, _Q_HI, _PER_DECADE = 1e-4, 100.0, 160
+
+
+def noll_indices(j) -> tuple[int, int]:
+    """Radial and azimuthal orders ``(n, m)`` of Noll's mode ``j`` (>= 1).
+
+    Parameters
+    ----------
+    j : int
+        Noll index (1 piston, 2 and 3 tip and tilt, 4 defocus, 5 and 6 astigmatism, ...).
+
+    Examples
+    --------
+    >>> from lqgdesign.disturbances import noll_indices
+    >>> [noll_indices(j) for j in (2, 3, 4, 5, 6, 7, 11)]
+    [(1, 1), (1, 1), (2, 0), (2, 2), (2, 2), (3, 1), (4, 0)]
+    """
+    j = v.integer("j", j, minimum=1)
+    n = int((np.sqrt(8 * (j - 1) + 1) - 1) // 2)
+    p = j - n * (n + 1) // 2                      # 1 .. n + 1 within the radial order
+    k = n % 2
+    return n, 2 * ((p + k) // 2) - k
+
+
+def noll_variance(j) -> float:
+    """Variance of Noll's coefficient ``a_j`` in Kolmogorov turbulence, in ``(D/r0)^(5/3)`` rad^2.
+
+    Noll (1976, eq. A2 with ``i = j``)::
+
+        c 2^(-5/3) (n + 1) pi^(8/3) Gamma(14/3) Gamma(n - 5/6)
+        / (Gamma(17/6)^2 Gamma(n + 23/6)),     c = 0.0229 (VK_CONSTANT).
+
+    Parameters
+    ----------
+    j : int
+        Noll index (>= 2; piston's variance is infinite).
+
+    Examples
+    --------
+    Tip (and tilt): 0.449 ``(D/r0)^(5/3)`` (design note).
+
+    >>> from lqgdesign.disturbances import noll_variance
+    >>> print(f"{noll_variance(2):.3f}")
+    0.449
+    """
+    n, _ = noll_indices(v.integer("j", j, minimum=2))
+    return float(VK_CONSTANT * 2 ** (-5 / 3) * (n + 1) * np.pi ** (8 / 3) * gamma(14 / 3)
+                 * gamma(n - 5 / 6) / (gamma(17 / 6) ** 2 * gamma(n + 23 / 6)))
+
+
+@dataclass(frozen=True, eq=False)
+class ModalAtmosphere:
+    """Zernike modes ``j >= 2`` of the turbulence on a circular pupil, in nm of wavefront.
+
+    Parameters
+    ----------
+    modes : sequence of int
+        Noll indices (>= 2), in the order of the outputs.
+    atmosphere : Atmosphere
+        Turbulence conditions (``r0`` along the line of sight, ``L0``, the profile).
+    diameter : float
+        Pupil diameter in m (> 0).
+    """
+
+    modes: tuple = (2, 3)
+    atmosphere: Atmosphere = field(default_factory=Atmosphere)
+    diameter: float = ELT_DIAMETER
+
+    def __post_init__(self):
+        js = tuple(v.integer("modes", j, minimum=2) for j in np.atleast_1d(
+            np.asarray(self.modes, dtype=object)))
+        if not js:
+            raise LqgDesignError("modes must hold at least one Noll index >= 2")
+        object.__setattr__(self, "modes", js)
+        if not isinstance(self.atmosphere, Atmosphere):
+            raise LqgDesignError(
+                f"atmosphere must be an Atmosphere, got {type(self.atmosphere).__name__}")
+        object.__setattr__(self, "diameter", v.positive("diameter", self.diameter))
+
+    @property
+    def n_modes(self) -> int:
+        """Number of modes."""
+        return len(self.modes)
+
+    @property
+    def _scale(self) -> float:
+        """``c (D / r0)^(5/3)`` times ``(lambda_r0 / 2 pi)^2`` in nm^2."""
+        atm = self.atmosphere
+        nm_per_rad = atm.wavelength / (2 * np.pi) * 1e9
+        return VK_CONSTANT * (self.diameter / atm.r0_los()) ** (5 / 3) * nm_per_rad**2
+
+    @property
+    def _beta(self) -> float:
+        return self.diameter / self.atmosphere.L0
+
+    def variance(self) -> np.ndarray:
+        """Variance of each mode, nm^2 (the radial integral of the module docstring)."""
+        out = []
+        for j in self.modes:
+            n, _ = noll_indices(j)
+            y = _radial_nodes(self._beta)
+            integrand = 2 * np.pi * y * (y**2 + self._beta**2) ** (-11 / 6) * _filter(n, y)
+            out.append(np.trapezoid(integrand, y))
+        return self._scale * np.array(out)
+
+    def psd(self, freqs) -> np.ndarray:
+        """One-sided temporal PSD of each mode, shape (n_freqs, n_modes), nm^2/Hz.
+
+        Continuous time, before frame averaging and sampling.
+
+        Parameters
+        ----------
+        freqs : array_like
+            Frequencies in Hz, 1-D, finite and >= 0 (> 0 for an infinite outer scale).
+        """
+        f = v.matrix("freqs", freqs, ndim=1)
+        if np.any(f < 0):
+            raise LqgDesignError("freqs must be >= 0 Hz")
+        if self.atmosphere.L0 == np.inf and np.any(f == 0):
+            raise LqgDesignError(
+                "freqs must be > 0 Hz for an infinite outer scale (the PSD diverges at 0)")
+        prof, D = self.atmosphere.profile, self.diameter
+        out = np.zeros((f.size, self.n_modes))
+        for col, j in enumerate(self.modes):
+            n, m = noll_indices(j)
+            sign = 1.0 if j % 2 == 0 else -1.0
+            for w, speed, psi in zip(prof.weights, prof.wind_speed,
+                                     np.radians(prof.wind_direction), strict=True):
+                q = f * D / speed
+                g = _kernel_eval(q, n, 0, self._beta)
+                if m:
+                    g = g + sign * np.cos(2 * m * psi) * _kernel_eval(q, n, m, self._beta)
+                out[:, col] += w * D / speed * g
+        return self._scale * out
+
+    def sampled_psd(self, *, fs, n_grid: int = DEFAULT_GRID, n_alias: int = 4) -> Psd:
+        """PSD of the frame-averaged modes sampled at ``fs`` (what the loop sees), nm^2/Hz.
+
+        See :func:`lqgdesign.disturbances.sampled_psd`; needs a finite ``L0``.
+
+        Parameters
+        ----------
+        fs : float
+            Frame rate in Hz (> 0).
+        n_grid : int
+            Points per period of the frequency grid (even, >= 2).
+        n_alias : int
+            Folded bands kept on each side of ``[0, fs/2]`` (>= 0).
+        """
+        fs = v.positive("fs", fs)
+        if self.atmosphere.L0 == np.inf:
+            raise LqgDesignError("L0 must be finite for a sampled PSD (it diverges at 0 Hz)")
+        f = fft_grid(fs=fs, n_grid=n_grid)
+        return Psd(f, sampled_psd(self.psd, f, fs=fs, n_alias=n_alias), fs)
+
+
+def _filter(n, y):
+    """``(n + 1) [2 J_{n+1}(pi y) / (pi y)]^2``, its limit at 0 (1 for n = 0, else 0)."""
+    y = np.asarray(y, dtype=float)
+    z = np.pi * np.where(y > 0, y, 1.0)
+    out = (n + 1) * (2 * jv(n + 1, z) / z) ** 2
+    return np.where(y > 0, out, 1.0 if n == 0 else 0.0)
+
+
+def _radial_nodes(beta):
+    """Nodes in ``y = D k`` resolving the outer scale, the core and the Bessel tail; from
+    ``1e-12`` for an infinite outer scale (the integrand goes as ``y^(-2/3)`` for tip-tilt:
+    what lies below is ``3 y^(1/3)``, 1e-4 relative)."""
+    lo = 1e-6 * beta if beta > 0 else 1e-12
+    return np.unique(np.concatenate([np.geomspace(lo, 4.0, 4000),
+                                     np.linspace(4.0, 400.0, 40001)]))
+
+
+@lru_cache(maxsize=256)
+def _kernel(n, m, beta):
+    """``(q grid, values)`` of ``G_n`` (m = 0) or ``H_nm`` (module docstring)."""
+    q_grid = np.geomspace(_Q_LO, _Q_HI, int(round(_PER_DECADE * np.log10(_Q_HI / _Q_LO))) + 1)
+    vals = np.empty(q_grid.size)
+    for i, q in enumerate(q_grid):
+        # geometric nodes for the 1/q (or outer-scale) core, then a step of 0.05 in x
+        # (40 per period of the Bessel factor's oscillation) out to where u^(-10/3) has
+        # fallen below 1e-8 of its peak
+        s = max(q, beta, 1e-3)
+        top = 6 * s + 60.0
+        x = np.unique(np.concatenate([[0.0], np.geomspace(1e-4 * s, max(10 * s, 2.0), 600),
+                                      np.linspace(0.0, top, int(top / 0.05) + 1)]))
+        u = q * q + x * x
+        h = (u + beta * beta) ** (-11 / 6) * _filter(n, np.sqrt(u))
+        if m:
+            h = h * np.cos(2 * m * np.arctan2(x, q))
+        vals[i] = 4 * np.trapezoid(h, x)
+    return q_grid, vals
+
+
+def _kernel_eval(q, n, m, beta):
+    """``G_n(q)`` (m = 0) or ``H_nm(q)``, interpolated and continued (module docstring)."""
+    q_grid, vals = _kernel(n, m, float(beta))
+    q = np.asarray(q, dtype=float)
+    out = np.interp(np.log(np.clip(q, q_grid[0], q_grid[-1])), np.log(q_grid), vals)
+    # log-log interpolation where the kernel keeps one sign (G always; H mostly)
+    pos = np.all(vals > 0)
+    if pos:
+        out = np.exp(np.interp(np.log(np.clip(q, q_grid[0], q_grid[-1])), np.log(q_grid),
+                               np.log(vals)))
+    hi = q > q_grid[-1]
+    if np.any(hi):
+        tail = q_grid >= q_grid[-1] / np.sqrt(10)
+        const = np.mean(vals[tail] * q_grid[tail] ** (17 / 3))
+        out[hi] = const * q[hi] ** (-17 / 3)
+    lo = (q < q_grid[0]) & (q > 0)
+    if np.any(lo) and pos:
+        slope = np.log(vals[1] / vals[0]) / np.log(q_grid[1] / q_grid[0])
+        out[lo] = vals[0] * (q[lo] / q_grid[0]) ** slope
+    elif np.any(lo):
+        out[lo] = vals[0]
+    out[q == 0] = vals[0]
+    return out
