@@ -10,13 +10,11 @@ from lqgdesign.disturbances import (
     ModalAtmosphere,
     Profile,
     noll_indices,
+    noll_residual,
     noll_variance,
 )
 
-#: Noll (1976) Table IV: residual variance Delta_J after removing modes 1..J, (D/r0)^(5/3)
-NOLL_DELTA = [1.0299, 0.582, 0.134, 0.111, 0.0880, 0.0648, 0.0587, 0.0525, 0.0463, 0.0401,
-              0.0377, 0.0352, 0.0328, 0.0304, 0.0279, 0.0267, 0.0255, 0.0243, 0.0232, 0.0220,
-              0.0208]
+NOLL_DELTA = lq.disturbances.NOLL_RESIDUALS
 
 
 def test_noll_indices():
@@ -37,6 +35,11 @@ def test_variances_against_noll_table():
         drop = NOLL_DELTA[j - 2] - NOLL_DELTA[j - 1]
         assert noll_variance(j) == pytest.approx(drop, abs=1.1e-3 if j <= 4 else 3e-4), j
     assert noll_variance(2) + noll_variance(3) == pytest.approx(2 * 0.449, rel=2e-3)
+    # the fitting error beyond J modes: the table, then Noll's asymptote (continuous to 1.5 %)
+    assert noll_residual(21) == NOLL_DELTA[-1]
+    assert noll_residual(22) == pytest.approx(NOLL_DELTA[-1] * 22 ** -0.866 / 21 ** -0.866,
+                                              rel=0.02)
+    assert noll_residual(4000) == pytest.approx(0.2944 * 4000 ** (-np.sqrt(3) / 2))
 
 
 def _layer(L0, direction=30.0):
@@ -128,3 +131,16 @@ def test_modal_bad_input():
         ma.sampled_psd(fs=500.0)
     with pytest.raises(lq.LqgDesignError, match="j"):
         noll_variance(1)
+
+
+def test_pyramid_noise_per_mode():
+    p = lq.disturbances.PyramidNoise()
+    var = p.modal_variance(13.25, [2, 3, 4, 7, 11, 16, 22, 29, 37])
+    # tip-tilt exactly the tilt model's (alpha = 4 a / D), then (n + 1)^-2 up to the
+    # modulation radius (n + 1 = 2 x 4 = 8: radial order 7, j = 29), then flat
+    tip = p.variance(13.25) / lq.disturbances.MAS_PER_RAD**2 * (38.5 / 4) ** 2 * 1e18
+    assert var[0] == pytest.approx(tip) and var[1] == var[0]
+    np.testing.assert_allclose(var[2:7] / var[0], (2 / np.array([3, 4, 5, 6, 7])) ** 2)
+    assert var[7] == pytest.approx(var[0] / 16) and var[8] == var[7]
+    with pytest.raises(lq.LqgDesignError, match="modes"):
+        p.modal_variance(13.25, [1])

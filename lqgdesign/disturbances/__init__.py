@@ -6,7 +6,7 @@ wavefront) and the exact one-sided PSD of the frame-averaged, sampled signal the
 """
 
 from ._atmosphere import ELT_DIAMETER, MAS_PER_RAD, Atmosphere, AtmosphericTilt, Profile
-from ._modal import ModalAtmosphere, noll_indices, noll_variance
+from ._modal import NOLL_RESIDUALS, ModalAtmosphere, noll_indices, noll_residual, noll_variance
 from ._psd_series import fft_grid, grid_size, sampled_psd, synthesize
 from ._vibrations import Vibration, micado_vibrations, vibration_model, vibration_series
 from ._wfs_noise import PyramidNoise
@@ -14,7 +14,7 @@ from ._windshake import Windshake
 
 __all__ = [
     "ELT_DIAMETER", "MAS_PER_RAD", "Atmosphere", "AtmosphericTilt", "ModalAtmosphere", "Profile",
-    "PyramidNoise", "noll_indices", "noll_variance",
+    "NOLL_RESIDUALS", "PyramidNoise", "noll_indices", "noll_residual", "noll_variance",
     "Vibration", "Windshake", "fft_grid", "grid_size", "micado_vibrations", "sampled_psd",
     "synthesize", "vibration_model", "vibration_series",
 ]

@@ -54,7 +54,12 @@ from ..models import Psd
 from ._atmosphere import ELT_DIAMETER, VK_CONSTANT, Atmosphere
 from ._psd_series import DEFAULT_GRID, fft_grid, sampled_psd
 
-__all__ = ["ModalAtmosphere", "noll_indices", "noll_variance"]
+__all__ = ["NOLL_RESIDUALS", "ModalAtmosphere", "noll_indices", "noll_residual", "noll_variance"]
+
+#: Noll (1976) Table IV: ``Delta_J`` for J = 1 .. 21, (D/r0)^(5/3) rad^2 (Kolmogorov)
+NOLL_RESIDUALS = (1.0299, 0.582, 0.134, 0.111, 0.0880, 0.0648, 0.0587, 0.0525, 0.0463, 0.0401,
+                  0.0377, 0.0352, 0.0328, 0.0304, 0.0279, 0.0267, 0.0255, 0.0243, 0.0232,
+                  0.0220, 0.0208)
 
 _Q_LO, _Q_HI, _PER_DECADE = 1e-4, 100.0, 160
 
@@ -104,6 +109,32 @@ def noll_variance(j) -> float:
     n, _ = noll_indices(v.integer("j", j, minimum=2))
     return float(VK_CONSTANT * 2 ** (-5 / 3) * (n + 1) * np.pi ** (8 / 3) * gamma(14 / 3)
                  * gamma(n - 5 / 6) / (gamma(17 / 6) ** 2 * gamma(n + 23 / 6)))
+
+
+def noll_residual(n_corrected) -> float:
+    """Noll's ``Delta_J``: the Kolmogorov phase variance left after removing modes 1..J,
+    in ``(D/r0)^(5/3)`` rad^2 (the fitting error of a perfect corrector of ``J`` modes).
+
+    Noll's Table IV (:data:`NOLL_RESIDUALS`) up to ``J = 21``, and his asymptote
+    ``0.2944 J^(-sqrt(3)/2)`` above (1976, eq. 4; 1.5 % above the table at ``J = 21``).
+    (Subtracting the closed-form variances from ``Delta_1`` instead would carry their
+    0.2 % differences from the table into a small remainder.)
+
+    Parameters
+    ----------
+    n_corrected : int
+        ``J``, the number of modes removed counting piston (>= 1).
+
+    Examples
+    --------
+    >>> from lqgdesign.disturbances import noll_residual
+    >>> print(f"{noll_residual(3):.3f}")
+    0.134
+    """
+    J = v.integer("n_corrected", n_corrected, minimum=1)
+    if J > len(NOLL_RESIDUALS):
+        return float(0.2944 * J ** (-np.sqrt(3) / 2))
+    return NOLL_RESIDUALS[J - 1]
 
 
 @dataclass(frozen=True, eq=False)

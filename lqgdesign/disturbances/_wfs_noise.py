@@ -35,6 +35,7 @@ import numpy as np
 from .. import _validate as v
 from ..errors import LqgDesignError
 from ._atmosphere import ELT_DIAMETER, MAS_PER_RAD
+from ._modal import noll_indices
 
 __all__ = ["PyramidNoise"]
 
@@ -153,6 +154,36 @@ class PyramidNoise:
             mag, rms = self.calibration
             var = var * (rms**2 / self._model(mag))
         return var
+
+    def modal_variance(self, magnitude, modes) -> np.ndarray:
+        """Noise variance per frame of Noll modes, nm^2 of wavefront, shape (n_modes,).
+
+        From the tilt noise (:meth:`variance`, ``alpha = 4 a / D``) by a propagation law
+        in the radial order ``n``: below the modulation radius the modulated pyramid
+        measures slopes (Verinaud 2004), and the noise of a slope sensor on a Zernike
+        mode falls as ``(n + 1)^-2`` (Rigaut & Gendron 1992, A&A 261, 677); beyond it,
+        where ``(n + 1) / 2`` cycles per pupil exceed ``modulation`` (lambda/D), the
+        pyramid measures the phase itself and the noise is the same on every mode::
+
+            var_j = var(a_tip) (2 / min(n + 1, 2 modulation))^2.
+
+        An order-of-magnitude model (the pyramid's exact sensitivity curve depends on
+        its optics); it keeps tip-tilt exactly at :meth:`variance`.
+
+        Parameters
+        ----------
+        magnitude : float
+            Guide-star magnitude in the sensing band, finite and in [-5, 25].
+        modes : sequence of int
+            Noll indices (>= 2).
+        """
+        tilt = float(self.variance(float(_magnitude(magnitude))))
+        a_tip = tilt / MAS_PER_RAD**2 * (self.diameter / 4) ** 2 * 1e18
+        orders = np.array([noll_indices(v.integer("modes", j, minimum=2))[0]
+                           for j in np.atleast_1d(np.asarray(modes, dtype=object))])
+        if orders.size == 0:
+            raise LqgDesignError("modes must hold at least one Noll index >= 2")
+        return a_tip * (2.0 / np.minimum(orders + 1, 2 * self.modulation)) ** 2
 
     def series(self, n_steps, magnitude, *, seed=None) -> np.ndarray:
         """White Gaussian noise to add to tip and tilt measurements, shape (n_steps, 2), mas.
