@@ -1,0 +1,208 @@
+"""The seed's main figure: tip-tilt residual and Strehl at 2200 nm against guide-star magnitude.
+
+Usage: ``python studies/magnitude_sweep.py [--output DIR] [--magnitudes M ...] [--quick]
+[--scheduler serial|tcp://...] [--workers N]``. Two sweeps on ``lqgdesign.sweep`` (a Dask
+LocalCluster by default):
+
+* tip-tilt, over the three MICADO cases x magnitudes (default 9.25 to 17.25 by 0.5) x two
+  controllers: the integrator (gain per axis optimised on the exact PSD) and the LQG that
+  ``design()`` makes per axis from 30 s of POL of a first integrator loop; exact residual
+  variance of each on the case's PSD;
+* the high orders, over the magnitudes: Zernike modes 4 to 45 (radial orders 2 to 8) of
+  the ESO 35-layer atmosphere at 30 degrees from zenith, pyramid noise per mode
+  (``PyramidNoise.modal_variance``), a leaky integrator per mode with its gain optimised,
+  exact residuals. Both controllers use these integrators on the high orders (the hybrid
+  controller). The modes the modal model leaves out:
+
+  - modes 46 to ``M4_MODES`` (the modes M4 corrects, assumed 4000): their turbulence
+    variance (``noll_residual(45) - noll_residual(4000)``, Kolmogorov) times the residual
+    fraction of radial order 8;
+  - fitting error: ``noll_residual(4000)`` (Noll 1976);
+  - aliasing: ``ALIASING`` (0.35) of the fitting error, the Shack-Hartmann value of
+    Rigaut, Veran & Lai (1998, SPIE 3353, 1038); a modulated pyramid aliases less
+    (Verinaud 2004), so this errs on the pessimistic side.
+
+The Strehl at 2200 nm is Marechal on the high-order rms times the tip-tilt jitter term
+(``analysis.strehl``, tip-tilt variance the mean of the two axes). Writes
+``magnitude_sweep.csv`` (``case, magnitude, controller, tt_rms_mas, strehl, ho_rms_nm,
+order, fudge``), ``magnitude_sweep.png``, and prints the seed's conclusions with numbers.
+``--quick``: one case, two magnitudes, a small search, serially (for the test suite).
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import math
+import os
+import sys
+import time
+import warnings
+
+import numpy as np
+from matplotlib.figure import Figure
+
+import lqgdesign as lq
+from lqgdesign.disturbances import Atmosphere, ModalAtmosphere, PyramidNoise, noll_residual
+from lqgdesign.report import save_csv, save_figure
+
+MAGNITUDES = tuple(float(m) for m in np.arange(9.25, 17.26, 0.5))
+CONTROLLERS = ("integrator", "LQG")
+HO_MODES = tuple(range(4, 46))
+M4_MODES = 4000
+ALIASING = 0.35
+POL_SECONDS = 30.0
+HEADER = ["case", "magnitude", "controller", "tt_rms_mas", "strehl", "ho_rms_nm", "order",
+          "fudge"]
+
+
+def tip_tilt_point(case, magnitude, controller, quick, rng):
+    """Exact tip-tilt residual (mean of the two axes) of one controller at one magnitude."""
+    warnings.simplefilter("ignore")
+    sc = lq.scenarios.micado(case, magnitude=magnitude, duration=2 * POL_SECONDS,
+                             seed=int(rng.integers(2**31)))
+    loop, nv, psd = sc.loop, sc.noise_var, sc.total_psd()
+    if controller == "integrator":
+        gains = lq.best_integrator_gain(psd, loop, nv)
+        var = lq.residual_variance(lq.integrator(gains, fs=sc.fs), psd, loop, nv)
+        return {"tt_rms_mas": math.sqrt(var.mean()), "order": 0, "fudge": math.nan}
+    n = int(POL_SECONDS * sc.fs)
+    run = lq.simulate(lq.integrator(0.3, fs=sc.fs, n_modes=2), sc.d[:n], loop, nv,
+                      seed=int(rng.integers(2**31)))
+    pol = lq.Telemetry.from_simulation(run, loop).pol()
+    options = {"orders": (4, 8), "fudges": (1.0, 10.0)} if quick else {}
+    var, orders, fudges = [], [], []
+    for axis in range(2):
+        des = lq.design(pol[:, axis], fs=sc.fs, delay=loop.delay, fine=False, **options)
+        var.append(lq.residual_variance(des.controller, psd.mode(axis), loop, nv[axis])[0])
+        orders.append(des.order)
+        fudges.append(des.fudge)
+    return {"tt_rms_mas": math.sqrt(np.mean(var)), "order": int(np.mean(orders)),
+            "fudge": float(np.exp(np.mean(np.log(fudges))))}
+
+
+@functools.lru_cache(maxsize=2)
+def _high_order_psd(modes):
+    """Sampled PSDs of the high-order modes (nm^2/Hz) and their variances: once per worker."""
+    atm = Atmosphere(zenith_angle=lq.scenarios.MICADO_ZENITH)
+    model = ModalAtmosphere(modes=modes, atmosphere=atm, diameter=lq.scenarios.MICADO_DIAMETER)
+    return model.sampled_psd(fs=lq.scenarios.MICADO_FS, n_grid=8192), model.variance(), atm
+
+
+def high_order_point(magnitude, quick, rng):
+    """High-order residual rms (nm) under per-mode integrators, with what the model leaves out."""
+    del rng                                   # deterministic: the exact PSDs
+    modes = HO_MODES[:7] if quick else HO_MODES           # quick: radial orders 2 and 3
+    psd, turb, atm = _high_order_psd(modes)
+    loop = lq.Loop(lq.scenarios.MICADO_FS, delay=lq.scenarios.MICADO_DELAY)
+    nv = PyramidNoise().modal_variance(magnitude, modes)
+    gains = lq.best_integrator_gain(psd, loop, nv, leak=0.99, n_grid=20)
+    res = lq.residual_variance(lq.integrator(gains, fs=loop.fs, leak=0.99), psd, loop, nv)
+    D = lq.scenarios.MICADO_DIAMETER
+    to_nm2 = (atm.wavelength / (2 * np.pi) * 1e9) ** 2 * (D / atm.r0_los()) ** (5 / 3)
+    last = np.array([lq.disturbances.noll_indices(j)[0] for j in modes]) == \
+        lq.disturbances.noll_indices(modes[-1])[0]
+    fraction = res[last].sum() / turb[last].sum()
+    beyond = (noll_residual(modes[-1]) - noll_residual(M4_MODES)) * to_nm2 * fraction
+    fitting = noll_residual(M4_MODES) * to_nm2
+    total = res.sum() + beyond + fitting * (1 + ALIASING)
+    return {"ho_rms_nm": math.sqrt(total), "ho_modelled_nm": math.sqrt(res.sum()),
+            "fitting_nm": math.sqrt(fitting)}
+
+
+def run(cases, magnitudes, quick=False, scheduler=None, workers=None, output=None):
+    """The two sweeps, merged into rows of :data:`HEADER`."""
+    sched = "serial" if quick else scheduler
+    ho = lq.sweep(high_order_point, {"magnitude": list(magnitudes), "quick": [quick]},
+                  scheduler=sched, n_workers=workers, seed=1)
+    tt = lq.sweep(tip_tilt_point, {"case": list(cases), "magnitude": list(magnitudes),
+                                   "controller": list(CONTROLLERS), "quick": [quick]},
+                  scheduler=sched, n_workers=workers, seed=2,
+                  output=None if output is None else os.path.join(output, "tip_tilt.csv"))
+    ho_rms = dict(zip(ho["magnitude"], ho["ho_rms_nm"], strict=True))
+    rows = []
+    for r in tt.to_dict("records"):
+        hon = ho_rms[r["magnitude"]]
+        sr = float(lq.analysis.strehl(hon, r["tt_rms_mas"] ** 2, wavelength=2.2e-6,
+                                      diameter=lq.scenarios.MICADO_DIAMETER))
+        rows.append((r["case"], r["magnitude"], r["controller"], r["tt_rms_mas"], sr, hon,
+                     r["order"], r["fudge"]))
+    return rows, ho
+
+
+def conclusions(rows):
+    """The seed's three conclusions, with the numbers that support them."""
+    get = {(r[0], r[1], r[2]): r for r in rows}
+    cases = list(dict.fromkeys(r[0] for r in rows))
+    mags = sorted({r[1] for r in rows})
+    lines = []
+    if "atm" in cases and len(cases) > 1:
+        worst = cases[-1]
+        ratio = [get[(worst, m, "integrator")][3] / get[("atm", m, "integrator")][3]
+                 for m in mags]
+        lines.append(f"1. integrator: tip-tilt rms with {worst} over atm alone, "
+                     f"{min(ratio):.1f} to {max(ratio):.1f} x across magnitudes "
+                     f"{mags[0]:g} to {mags[-1]:g}")
+        sr_lqg = [get[(worst, m, "LQG")][4] / get[("atm", m, "LQG")][4] for m in mags]
+        sr_int = [get[(worst, m, "integrator")][4] / get[("atm", m, "LQG")][4] for m in mags]
+        lines.append(f"2. Strehl with {worst} over the atm-only LQG Strehl: LQG "
+                     f"{min(sr_lqg):.2f} to {max(sr_lqg):.2f}, integrator {min(sr_int):.2f} to "
+                     f"{max(sr_int):.2f}")
+    orders = {c: np.mean([get[(c, m, "LQG")][6] for m in mags]) for c in cases}
+    lines.append("3. mean LQG order per case: "
+                 + ", ".join(f"{c} {o:.1f}" for c, o in orders.items()))
+    return lines
+
+
+def figure(rows) -> Figure:
+    fig = Figure(figsize=(11.0, 4.2))
+    ax_tt, ax_sr = fig.subplots(1, 2)
+    for i, case in enumerate(dict.fromkeys(r[0] for r in rows)):
+        for ctrl, style in (("integrator", "--"), ("LQG", "-")):
+            pts = sorted((r for r in rows if r[0] == case and r[2] == ctrl), key=lambda r: r[1])
+            mags = [r[1] for r in pts]
+            ax_tt.plot(mags, [r[3] for r in pts], style, marker="o", ms=3, color=f"C{i}",
+                       label=f"{case}, {ctrl}")
+            ax_sr.plot(mags, [r[4] for r in pts], style, marker="o", ms=3, color=f"C{i}")
+    ax_tt.set(yscale="log", xlabel="guide-star magnitude", ylabel="tip-tilt residual rms (mas)",
+              title="Tip-tilt residual")
+    ax_sr.set(xlabel="guide-star magnitude", ylabel="Strehl at 2200 nm",
+              title="Strehl (LQG on tip-tilt, integrators on the high orders)")
+    ax_tt.legend(fontsize=7)
+    return fig
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--output", default=".", help="folder for the CSV and the PNG")
+    parser.add_argument("--magnitudes", type=float, nargs="+", default=None)
+    parser.add_argument("--quick", action="store_true",
+                        help="one case, two magnitudes, small search, serial")
+    parser.add_argument("--scheduler", default=None, help="'serial' or a tcp:// address")
+    parser.add_argument("--workers", type=int, default=None, help="local cluster workers")
+    args = parser.parse_args(argv)
+    t0 = time.perf_counter()
+    cases = (("atm", "atm+windshake+vibrations") if args.quick
+             else lq.scenarios.MICADO_CASES)
+    mags = args.magnitudes or ((11.25, 15.25) if args.quick else MAGNITUDES)
+    os.makedirs(args.output, exist_ok=True)
+    rows, ho = run(cases, mags, args.quick, args.scheduler, args.workers, args.output)
+    save_csv(rows, os.path.join(args.output, "magnitude_sweep.csv"), header=HEADER)
+    save_figure(figure(rows), os.path.join(args.output, "magnitude_sweep.png"), dpi=110)
+    print(f"{'case':>26} {'mag':>6} {'controller':>10} {'TT mas':>8} {'Strehl':>7} "
+          f"{'HO nm':>6} {'order':>5} {'fudge':>7}")
+    for r in rows:
+        print(f"{r[0]:>26} {r[1]:6.2f} {r[2]:>10} {r[3]:8.3f} {r[4]:7.3f} {r[5]:6.1f} "
+              f"{r[6]:5d} {r[7]:7.3g}")
+    n_ho = 7 if args.quick else len(HO_MODES)
+    print(f"high orders (modes {HO_MODES[0]}-{HO_MODES[n_ho - 1]} modelled, fitting of "
+          f"{M4_MODES} modes {ho['fitting_nm'].iloc[0]:.1f} nm, aliasing {ALIASING:g} of it)")
+    for line in conclusions(rows):
+        print(line)
+    print(f"wrote magnitude_sweep.csv and magnitude_sweep.png to {args.output} in "
+          f"{time.perf_counter() - t0:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

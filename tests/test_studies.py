@@ -1,0 +1,42 @@
+"""The magnitude sweep study in its quick form: it runs, writes its table and figure, and its
+numbers carry the seed's conclusions."""
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+
+def _load(name):
+    path = Path(__file__).parents[1] / "studies" / f"{name}.py"
+    sys.path.insert(0, str(path.parent))
+    try:
+        spec = importlib.util.spec_from_file_location(name, path)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(str(path.parent))
+    return module
+
+
+def test_magnitude_sweep_quick(tmp_path, capsys):
+    study = _load("magnitude_sweep")
+    assert study.main(["--quick", "--output", str(tmp_path)]) == 0
+    table = pd.read_csv(tmp_path / "magnitude_sweep.csv")
+    assert list(table.columns[:5]) == ["case", "magnitude", "controller", "tt_rms_mas",
+                                       "strehl"]
+    assert (tmp_path / "magnitude_sweep.png").read_bytes()[:4] == b"\x89PNG"
+    vib = table[table["case"] == "atm+windshake+vibrations"].set_index(["magnitude",
+                                                                        "controller"])
+    atm = table[table["case"] == "atm"].set_index(["magnitude", "controller"])
+    for mag in (11.25, 15.25):
+        # vibrations ruin the integrator; the LQG takes most of the Strehl back
+        assert vib.loc[(mag, "integrator"), "tt_rms_mas"] > 100 * atm.loc[(mag, "integrator"),
+                                                                          "tt_rms_mas"]
+        assert vib.loc[(mag, "LQG"), "strehl"] > 20 * vib.loc[(mag, "integrator"), "strehl"]
+        assert atm.loc[(mag, "LQG"), "strehl"] >= atm.loc[(mag, "integrator"), "strehl"] - 1e-3
+    # a fainter star: more noise, a larger residual
+    assert atm.loc[(15.25, "LQG"), "tt_rms_mas"] > atm.loc[(11.25, "LQG"), "tt_rms_mas"]
+    out = capsys.readouterr().out
+    assert "3. mean LQG order per case" in out
