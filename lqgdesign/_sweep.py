@@ -289,10 +289,13 @@ def _resume(output, points):
     return path, done
 
 
-def _differs(a, b) -> bool:
-    if isinstance(b, (int, float)) and not isinstance(b, bool):
-        return not (isinstance(a, (int, float, np.number)) and float(a) == float(b))
-    return str(a) != str(b) if not isinstance(b, bool) else bool(a) != b
+def _differs(stored, wanted) -> bool:
+    """True when a parameter read back from an output file is not the grid's value."""
+    if isinstance(wanted, bool):
+        return bool(stored) != wanted
+    if isinstance(wanted, (int, float)):
+        return not isinstance(stored, (int, float, np.number)) or float(stored) != wanted
+    return str(stored) != wanted
 
 
 class _Progress:

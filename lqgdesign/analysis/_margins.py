@@ -24,7 +24,7 @@ import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 
 from .._linalg import freqresp
-from ..controllers._base import controller_matrices, is_decoupled
+from ..controllers._base import controller_matrices, is_decoupled, mode_matrices
 from ..errors import LqgDesignError
 from ..loop import Loop, require_loop
 from ._closed_loop import closed_loop_matrices
@@ -112,31 +112,9 @@ def margins(controller, loop: Loop, *, n_grid: int = 20001) -> list[Margins]:
     out = []
     for i in range(m):
         sub = Loop(loop.fs, loop.delay, og[i])
-        sisoc = _siso(A, B[:, [i]], C[[i]], D[i, i])
+        sisoc = mode_matrices(A, B, C, D, i)
         out.append(_siso_margins(sisoc, sub, n_grid))
     return out
-
-
-def _siso(A, b, c, d):
-    """Mode ``i``'s SISO controller, on the states it can reach and that reach its output.
-
-    A decoupled multi-mode controller holds the other modes' states too; uncontrollable and
-    unobservable from mode ``i``, they would still count as closed-loop poles of its loop
-    (a pure integrator on another mode puts one at 1). States are kept when linked to
-    ``b`` forward and to ``c`` backward through the entries of ``A`` above rounding.
-    """
-    scale = max(np.max(np.abs(A), initial=0.0), 1e-300)
-    link = np.abs(A) > 1e-13 * scale                 # link[j, k]: state k drives state j
-    keep_f = np.abs(b[:, 0]) > 1e-13 * max(np.max(np.abs(b), initial=0.0), 1e-300)
-    keep_b = np.abs(c[0]) > 1e-13 * max(np.max(np.abs(c), initial=0.0), 1e-300)
-    for _ in range(A.shape[0]):
-        grow_f = keep_f | link[:, keep_f].any(axis=1)
-        grow_b = keep_b | link[keep_b].any(axis=0)
-        if np.array_equal(grow_f, keep_f) and np.array_equal(grow_b, keep_b):
-            break
-        keep_f, keep_b = grow_f, grow_b
-    s = keep_f & keep_b
-    return (A[np.ix_(s, s)], b[s], c[:, s], np.array([[d]]))
 
 
 def _siso_margins(mats, loop: Loop, n_grid: int) -> Margins:

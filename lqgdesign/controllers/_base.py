@@ -85,6 +85,30 @@ def controller_matrices(controller, *, fs: float | None = None, n_modes: int | N
     return tuple(mats)
 
 
+def mode_matrices(A, B, C, D, i):
+    """``(A, b, c, d)`` of mode ``i`` of a decoupled controller, on the states its input
+    reaches and that reach its output.
+
+    A decoupled multi-mode controller holds the other modes' states too; uncontrollable and
+    unobservable from mode ``i``, they would still count as closed-loop poles of its loop
+    (a pure integrator on another mode puts one at 1). States are kept when linked to
+    ``b`` forward and to ``c`` backward through the entries of ``A`` above rounding.
+    """
+    b, c, d = B[:, [i]], C[[i]], D[i, i]
+    scale = max(np.max(np.abs(A), initial=0.0), 1e-300)
+    link = np.abs(A) > 1e-13 * scale                 # link[j, k]: state k drives state j
+    keep_f = np.abs(b[:, 0]) > 1e-13 * max(np.max(np.abs(b), initial=0.0), 1e-300)
+    keep_b = np.abs(c[0]) > 1e-13 * max(np.max(np.abs(c), initial=0.0), 1e-300)
+    for _ in range(A.shape[0]):
+        grow_f = keep_f | link[:, keep_f].any(axis=1)
+        grow_b = keep_b | link[keep_b].any(axis=0)
+        if np.array_equal(grow_f, keep_f) and np.array_equal(grow_b, keep_b):
+            break
+        keep_f, keep_b = grow_f, grow_b
+    s = keep_f & keep_b
+    return (A[np.ix_(s, s)], b[s], c[:, s], np.array([[d]]))
+
+
 def is_decoupled(controller) -> bool:
     """True when every command depends on its own mode's measurement only.
 

@@ -296,12 +296,7 @@ class AtmosphericTilt:
             Frequencies in Hz, 1-D (a scalar is promoted), finite and >= 0; > 0 for
             an infinite outer scale (the PSD diverges at 0 Hz).
         """
-        f = v.matrix("freqs", freqs, ndim=1)
-        if np.any(f < 0):
-            raise LqgDesignError("freqs must be >= 0 Hz")
-        if self.atmosphere.L0 == np.inf and np.any(f == 0):
-            raise LqgDesignError(
-                "freqs must be > 0 Hz for an infinite outer scale (the PSD diverges at 0)")
+        f = _temporal_freqs(freqs, self.atmosphere)
         prof, D = self.atmosphere.profile, self.diameter
         q_grid, ga, gc, lo = _kernel(self._beta, self.obstruction)
         out = np.zeros((f.size, 2))
@@ -377,6 +372,17 @@ class AtmosphericTilt:
         fs = v.positive("fs", fs)
         n_steps = v.integer("n_steps", n_steps, minimum=1)
         return synthesize(self.sampled_psd(fs=fs, n_grid=grid_size(n_steps)), n_steps, seed=seed)
+
+
+def _temporal_freqs(freqs, atmosphere) -> np.ndarray:
+    """The frequencies (Hz) of a temporal PSD, checked: >= 0, and > 0 for an infinite L0."""
+    f = v.matrix("freqs", freqs, ndim=1)
+    if np.any(f < 0):
+        raise LqgDesignError("freqs must be >= 0 Hz")
+    if atmosphere.L0 == np.inf and np.any(f == 0):
+        raise LqgDesignError(
+            "freqs must be > 0 Hz for an infinite outer scale (the PSD diverges at 0)")
+    return f
 
 
 # ---------------------------------------------------------------------- kernel

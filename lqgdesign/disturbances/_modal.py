@@ -51,7 +51,7 @@ from scipy.special import gamma, jv
 from .. import _validate as v
 from ..errors import LqgDesignError
 from ..models import Psd
-from ._atmosphere import ELT_DIAMETER, VK_CONSTANT, Atmosphere
+from ._atmosphere import ELT_DIAMETER, VK_CONSTANT, Atmosphere, _temporal_freqs
 from ._psd_series import DEFAULT_GRID, fft_grid, sampled_psd
 
 __all__ = ["NOLL_RESIDUALS", "ModalAtmosphere", "noll_indices", "noll_residual", "noll_variance"]
@@ -202,12 +202,7 @@ class ModalAtmosphere:
         freqs : array_like
             Frequencies in Hz, 1-D, finite and >= 0 (> 0 for an infinite outer scale).
         """
-        f = v.matrix("freqs", freqs, ndim=1)
-        if np.any(f < 0):
-            raise LqgDesignError("freqs must be >= 0 Hz")
-        if self.atmosphere.L0 == np.inf and np.any(f == 0):
-            raise LqgDesignError(
-                "freqs must be > 0 Hz for an infinite outer scale (the PSD diverges at 0)")
+        f = _temporal_freqs(freqs, self.atmosphere)
         prof, D = self.atmosphere.profile, self.diameter
         out = np.zeros((f.size, self.n_modes))
         for col, j in enumerate(self.modes):
