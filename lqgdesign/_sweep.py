@@ -5,8 +5,8 @@ numbered in grid order (the Cartesian product of a mapping of value lists, the l
 varying fastest, or an explicit list of points), and point ``i`` draws its randomness
 from ``numpy.random.default_rng(numpy.random.SeedSequence(seed).spawn(n)[i])``: its result
 does not depend on where or in which order it runs, so a sweep gives the same numbers on
-any scheduler and any number of workers (given the same machine arithmetic: Dask's
-workers run their BLAS single-threaded, like a one-thread process). ``func`` returns a
+any scheduler and any number of workers (given the same machine and libraries: every
+point runs its BLAS on one thread, in this process as on a worker). ``func`` returns a
 mapping of result names to scalars (or one scalar, the column ``value``).
 
 Schedulers: None, a ``dask.distributed.LocalCluster`` of processes on this machine (one
@@ -31,6 +31,7 @@ import time
 from collections.abc import Mapping, Sequence
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from . import _validate as v
 from ._files import atomic_write
@@ -128,9 +129,14 @@ def sweep(func, grid, *, scheduler=None, seed=0, output=None, n_workers=None,
 
 
 def _run_point(func, point, seq):
-    """``(True, result)`` or ``(False, error message)``: the body of every point's task."""
+    """``(True, result)`` or ``(False, error message)``: the body of every point's task.
+
+    BLAS runs on one thread, wherever the point runs: a multi-threaded BLAS may sum in
+    another order and change the last bits (``design()`` then picks another candidate).
+    """
     try:
-        return True, func(**point, rng=np.random.default_rng(seq))
+        with threadpool_limits(limits=1):
+            return True, func(**point, rng=np.random.default_rng(seq))
     except Exception as exc:  # noqa: BLE001 - a failing point is reported, the rest run on
         return False, f"{type(exc).__name__}: {exc}"
 
