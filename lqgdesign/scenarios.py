@@ -27,6 +27,7 @@ from . import _validate as v
 from .analysis._strehl import tip_tilt_strehl
 from .disturbances._atmosphere import ELT_DIAMETER, Atmosphere, AtmosphericTilt, Profile
 from .disturbances._psd_series import fft_grid, grid_size, synthesize
+from .disturbances._vibrations import MICADO_DAMPING as MICADO_VIBRATION_DAMPING
 from .disturbances._vibrations import micado_vibrations, vibration_model
 from .disturbances._wfs_noise import PyramidNoise, _magnitude
 from .disturbances._windshake import Windshake
@@ -119,7 +120,8 @@ class Scenario:
 
 def micado(case: str = "atm+windshake+vibrations", *, magnitude=MICADO_MAGNITUDE, duration=10.0,
            seed=None, equivalent_layer: bool = False,
-           noise: PyramidNoise | None = None) -> Scenario:
+           noise: PyramidNoise | None = None,
+           vibration_damping: float = MICADO_VIBRATION_DAMPING) -> Scenario:
     """The MICADO SCAO tip-tilt scenario of one case at one guide-star magnitude.
 
     Parameters
@@ -142,9 +144,14 @@ def micado(case: str = "atm+windshake+vibrations", *, magnitude=MICADO_MAGNITUDE
         Use one layer at 9.79 m/s instead of the 35-layer profile. Default False.
     noise : PyramidNoise or None
         WFS noise model, with ``fs`` = 500 Hz. Default None: ``PyramidNoise()``.
+    vibration_damping : float
+        Damping ratio of every vibration line (> 0). Default 0.001, the seed's value; a
+        line of damping ``zeta`` at ``f`` has a half-power width ``2 zeta f``, and its part
+        that no controller can predict shrinks with it.
     """
     if case not in MICADO_CASES:
         raise LqgDesignError(f"case must be one of {MICADO_CASES}, got {case!r}")
+    damping = v.positive("vibration_damping", vibration_damping)
     mag = float(_magnitude(magnitude))
     duration = v.positive("duration", duration)
     n_steps = int(round(duration * MICADO_FS))
@@ -171,7 +178,8 @@ def micado(case: str = "atm+windshake+vibrations", *, magnitude=MICADO_MAGNITUDE
         psds["windshake"] = ws.sampled_psd(fs=fs, n_grid=n_grid)
         series["windshake"] = synthesize(psds["windshake"], n_steps, seed=gen)
     if "vibrations" in case:
-        model: DisturbanceModel = vibration_model(micado_vibrations(), fs=fs)
+        model: DisturbanceModel = vibration_model(
+            micado_vibrations(damping=damping), fs=fs)
         f = fft_grid(fs=fs, n_grid=n_grid)
         psds["vibrations"] = Psd(f, model.psd(f), fs)
         series["vibrations"] = model.simulate(n_steps, seed=gen)

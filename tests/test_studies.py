@@ -40,3 +40,16 @@ def test_magnitude_sweep_quick(tmp_path, capsys):
     assert atm.loc[(15.25, "LQG"), "tt_rms_mas"] > atm.loc[(11.25, "LQG"), "tt_rms_mas"]
     out = capsys.readouterr().out
     assert "3. mean LQG order per case" in out
+
+
+def test_line_width_quick(tmp_path):
+    study = _load("line_width")
+    assert study.main(["--quick", "--output", str(tmp_path)]) == 0
+    table = pd.read_csv(tmp_path / "line_width.csv").set_index("damping")
+    # the part of the lines no controller predicts grows with their width; the LQG stays
+    # near that bound (a small search here: within 10 %), far below the integrator
+    assert table.loc[1e-2, "bound_rms_mas"] > 5 * table.loc[1e-4, "bound_rms_mas"]
+    assert (table["lqg_rms_mas"] < 1.1 * table["bound_rms_mas"]).all()
+    assert (table["lqg_rms_mas"] < 0.5 * table["integrator_rms_mas"]).all()
+    assert table.loc[1e-4, "strehl_over_atm_only"] > table.loc[1e-2, "strehl_over_atm_only"]
+    assert (tmp_path / "line_width.png").exists()
