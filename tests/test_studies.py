@@ -53,3 +53,12 @@ def test_line_width_quick(tmp_path):
     assert (table["lqg_rms_mas"] < 0.5 * table["integrator_rms_mas"]).all()
     assert table.loc[1e-4, "strehl_over_atm_only"] > table.loc[1e-2, "strehl_over_atm_only"]
     assert (tmp_path / "line_width.png").exists()
+
+
+def test_lqg_parameters_quick(tmp_path):
+    study = _load("lqg_parameters")
+    assert study.main(["--quick", "--output", str(tmp_path)]) == 0
+    table = pd.read_csv(tmp_path / "lqg_parameters.csv")
+    assert len(table) == 6 and set(table["axis"]) == {"tip", "tilt"}
+    assert table["order"].isin([4, 8]).all() and (table["ratio_to_bound"] >= 1 - 1e-9).all()
+    assert table["seed_bench_fudge"].tolist() == [100.0, 100.0, 100.0, 100.0, 1000.0, 1000.0]
