@@ -5,17 +5,20 @@ numbered in grid order (the Cartesian product of a mapping of value lists, the l
 varying fastest, or an explicit list of points), and point ``i`` draws its randomness
 from ``numpy.random.default_rng(numpy.random.SeedSequence(seed).spawn(n)[i])``: its result
 does not depend on where or in which order it runs, so a sweep gives the same numbers on
-any scheduler and any number of workers (given the same machine and libraries: every
-point runs its BLAS on one thread, in this process as on a worker). ``func`` returns a
+any scheduler and any number of workers, given the same machine and libraries: every
+point runs its BLAS on one thread, serially as on the local cluster's single-threaded
+workers (an existing cluster must run one thread per worker for this to hold). ``func`` returns a
 mapping of result names to scalars (or one scalar, the column ``value``).
 
 Schedulers: None, a ``dask.distributed.LocalCluster`` of processes on this machine (one
 single-threaded worker per core, or ``n_workers``); ``"tcp://host:port"``, an existing
 cluster; ``"serial"``, this process, one point after another.
 
-``output`` (``.csv`` or ``.parquet``) is rewritten atomically after every point; a sweep
-started again with the same output skips the points already in it (same number, same
-parameters), so an interrupted sweep resumes where it stopped. A point that raises is
+``output`` (``.csv`` or ``.parquet``) is rewritten atomically after every point, with a
+``seed`` column; a sweep started again with the same output skips the points already in it
+(same number, same parameters, same seed), so an interrupted sweep resumes where it
+stopped. A CSV file gives its result columns back with pandas' type inference; Parquet
+keeps the types. A point that raises is
 reported with its parameters after all others have run and been kept.
 """
 
@@ -97,7 +100,15 @@ def sweep(func, grid, *, scheduler=None, seed=0, output=None, n_workers=None,
     seed = v.integer("seed", seed)
     if n_workers is not None:
         v.integer("n_workers", n_workers, minimum=1)
-    path, done = _resume(output, points)
+        if scheduler is not None:
+            raise LqgDesignError("n_workers sets the local cluster's size: give it only with "
+                                 f"scheduler=None, got scheduler={scheduler!r}")
+    if scheduler not in (None, "serial") and not (isinstance(scheduler, str)
+                                                   and scheduler.startswith("tcp://")):
+        raise LqgDesignError(
+            f"scheduler must be None (a local cluster), 'serial' or a 'tcp://host:port' "
+            f"address, got {scheduler!r}")
+    path, done = _resume(output, points, seed)
     seqs = np.random.SeedSequence(seed).spawn(len(points))
     todo = [i for i in range(len(points)) if i not in done]
     rows, failures = dict(done), []
@@ -105,9 +116,9 @@ def sweep(func, grid, *, scheduler=None, seed=0, output=None, n_workers=None,
 
     def record(i, ok, value):
         if ok:
-            rows[i] = {"point": i, **points[i], **_result_row(value, i)}
+            rows[i] = {"point": i, **points[i], **value}
             if path is not None:
-                _write(path, _frame(rows, pd))
+                _write(path, _frame(rows, pd), seed)
         else:
             failures.append((i, dict(points[i]), value))
         bar.step()
@@ -136,7 +147,8 @@ def _run_point(func, point, seq):
     """
     try:
         with threadpool_limits(limits=1):
-            return True, func(**point, rng=np.random.default_rng(seq))
+            value = func(**point, rng=np.random.default_rng(seq))
+        return True, _result_row(value, point)
     except Exception as exc:  # noqa: BLE001 - a failing point is reported, the rest run on
         return False, f"{type(exc).__name__}: {exc}"
 
@@ -149,12 +161,8 @@ def _run_dask(func, points, seqs, todo, scheduler, n_workers, record):
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                dashboard_address=None)
         client = Client(cluster)
-    elif isinstance(scheduler, str) and scheduler.startswith("tcp://"):
-        cluster, client = None, Client(scheduler)
     else:
-        raise LqgDesignError(
-            f"scheduler must be None (a local cluster), 'serial' or a 'tcp://host:port' "
-            f"address, got {scheduler!r}")
+        cluster, client = None, Client(scheduler)
     try:
         futures = {client.submit(_run_point, func, points[i], seqs[i], pure=False): i
                    for i in todo}
@@ -234,7 +242,8 @@ def _check_func(func, keys):
                              "'rng' must be parameters of func")
 
 
-def _result_row(value, i):
+def _result_row(value, point):
+    """The result columns of one point: scalars, under names that are not parameters."""
     if not isinstance(value, Mapping):
         value = {"value": value}
     row = {}
@@ -242,7 +251,10 @@ def _result_row(value, i):
         if isinstance(x, np.generic):
             x = x.item()
         if not isinstance(x, (int, float, str, bool)) and x is not None:
-            raise LqgDesignError(f"func must return scalars; point {i} gave {k!r} = {x!r}")
+            raise LqgDesignError(f"func must return scalars, got {k!r} = {x!r}")
+        if str(k) in point or str(k) in ("point", "seed"):
+            raise LqgDesignError(f"func returned {k!r}, which names a parameter or the "
+                                 "'point'/'seed' column: rename the result")
         row[str(k)] = x
     return row
 
@@ -258,7 +270,9 @@ def _format(path):
     return ext
 
 
-def _write(path, frame):
+def _write(path, frame, seed):
+    frame = frame.copy()
+    frame.insert(1, "seed", seed)
     if _format(path) == ".csv":
         atomic_write(path, lambda f: f.write(frame.to_csv(index=False).encode()))
     else:
@@ -267,7 +281,7 @@ def _write(path, frame):
         atomic_write(path, lambda f: f.write(buf.getvalue()))
 
 
-def _resume(output, points):
+def _resume(output, points, seed):
     """``(path, {point: row})`` of the points already in ``output``."""
     if output is None:
         return None, {}
@@ -277,26 +291,42 @@ def _resume(output, points):
         return path, {}
     import pandas as pd
     try:
-        old = pd.read_csv(path) if ext == ".csv" else pd.read_parquet(path)
+        if ext == ".csv":
+            old = pd.read_csv(path)
+            # the parameters as written, for an exact comparison ("01" stays "01")
+            text = pd.read_csv(path, dtype=str, keep_default_na=False)
+        else:
+            old = text = pd.read_parquet(path)
     except Exception as exc:  # noqa: BLE001 - any unreadable file gets the toolbox's error
         raise LqgDesignError(f"output {path!r} exists but cannot be read to resume: "
                              f"{exc}") from None
     keys = list(points[0])
-    if "point" not in old.columns or any(k not in old.columns for k in keys):
+    if any(k not in old.columns for k in ("point", "seed", *keys)):
         raise LqgDesignError(f"output {path!r} is not a sweep of these parameters: it has "
-                             f"columns {list(old.columns)}, needs 'point' and {keys}")
+                             f"columns {list(old.columns)}, needs 'point', 'seed' and {keys}")
     done = {}
-    for row in old.to_dict("records"):
+    for row, raw in zip(old.to_dict("records"), text.to_dict("records"), strict=True):
         i = int(row["point"])
-        if not 0 <= i < len(points) or any(_differs(row[k], points[i][k]) for k in keys):
+        if int(row["seed"]) != seed:
+            raise LqgDesignError(f"output {path!r} was made with seed {int(row['seed'])}, "
+                                 f"not {seed}: use another output file")
+        if not 0 <= i < len(points) or any(_differs(raw[k], points[i][k]) for k in keys):
             raise LqgDesignError(f"output {path!r} holds point {i} with other parameters "
                                  "than this grid's: use another output file")
+        row.pop("seed")
         done[i] = {**row, "point": i, **points[i]}
     return path, done
 
 
 def _differs(stored, wanted) -> bool:
-    """True when a parameter read back from an output file is not the grid's value."""
+    """True when a parameter read back from an output file (CSV text, or a Parquet value)
+    is not the grid's value."""
+    if isinstance(stored, str) and not isinstance(wanted, str):
+        try:
+            return (stored != str(wanted)) if isinstance(wanted, bool) else \
+                float(stored) != float(wanted)
+        except ValueError:
+            return True
     if isinstance(wanted, bool):
         return bool(stored) != wanted
     if isinstance(wanted, (int, float)):

@@ -7,7 +7,10 @@ ratios from 1e-4 to 1e-2 (the seed's MICADO lines: 0.001): the minimum-variance 
 of tip-tilt (what no controller can remove), the integrator (best gain) and the LQG of
 ``design()`` from 30 s of POL, and the Strehl at 2200 nm with the high orders of
 ``magnitude_sweep.py``, as a fraction of the atmosphere-only LQG Strehl. Writes
-``line_width.csv`` and ``line_width.png``.
+``line_width.csv`` and ``line_width.png``. The scores use the scenario's PSD tables, whose
+grid (0.0076 Hz) is coarser than a 20 Hz line of damping 1e-4 (0.004 Hz wide): the column
+``vib_table_fraction`` gives the share of the lines' variance the table holds (about 0.9
+at 1e-4), so the narrowest widths are slightly optimistic for both controllers.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ from lqgdesign.report import save_csv, save_figure
 MAGNITUDE = 13.25
 DAMPINGS = (1e-4, 3e-4, 1e-3, 3e-3, 1e-2)
 HEADER = ["damping", "bound_rms_mas", "integrator_rms_mas", "lqg_rms_mas", "lqg_order",
-          "lqg_strehl", "integrator_strehl", "strehl_over_atm_only"]
+          "lqg_strehl", "integrator_strehl", "strehl_over_atm_only", "vib_table_fraction"]
 
 
 def damping_point(damping, quick, rng):
@@ -53,7 +56,11 @@ def damping_point(damping, quick, rng):
         orders.append(des.order)
     return {"bound_rms_mas": math.sqrt(bound.mean()), "integrator_rms_mas":
             math.sqrt(integ.mean()), "lqg_rms_mas": math.sqrt(np.mean(var)),
-            "lqg_order": int(np.mean(orders))}
+            "lqg_order": int(round(np.mean(orders))),
+            # the PSD table's share of the lines' variance: below 1 where its grid is
+            # coarser than the lines (half-power width 2 zeta f)
+            "vib_table_fraction": float(sc.psds["vibrations"].variance().mean()
+                                        / sc.models["vibrations"].variance().mean())}
 
 
 def main(argv=None) -> int:
@@ -77,16 +84,18 @@ def main(argv=None) -> int:
     ref = sr(atm["tt_rms_mas"])
     rows = [(r["damping"], r["bound_rms_mas"], r["integrator_rms_mas"], r["lqg_rms_mas"],
              r["lqg_order"], sr(r["lqg_rms_mas"]), sr(r["integrator_rms_mas"]),
-             sr(r["lqg_rms_mas"]) / ref) for r in table.to_dict("records")]
+             sr(r["lqg_rms_mas"]) / ref, r["vib_table_fraction"])
+            for r in table.to_dict("records")]
     os.makedirs(args.output, exist_ok=True)
     save_csv(rows, os.path.join(args.output, "line_width.csv"), header=HEADER)
     print(f"magnitude {MAGNITUDE}, high orders {ho:.1f} nm; atm-only LQG: tip-tilt "
           f"{atm['tt_rms_mas']:.3f} mas, Strehl {ref:.3f}")
     print(f"{'damping':>8} {'bound':>7} {'integ.':>7} {'LQG':>7} {'order':>5} "
-          f"{'SR LQG':>7} {'SR int.':>7} {'LQG/atm':>7}   (mas; Strehl at 2200 nm)")
+          f"{'SR LQG':>7} {'SR int.':>7} {'LQG/atm':>7} {'table':>6}   (mas; Strehl at "
+          "2200 nm; table: share of the lines' variance the PSD grid holds)")
     for r in rows:
         print(f"{r[0]:8.0e} {r[1]:7.3f} {r[2]:7.2f} {r[3]:7.3f} {r[4]:5d} {r[5]:7.3f} "
-              f"{r[6]:7.3f} {r[7]:7.3f}")
+              f"{r[6]:7.3f} {r[7]:7.3f} {r[8]:6.3f}")
     fig = Figure(figsize=(7.0, 4.2))
     ax = fig.add_subplot()
     z = [r[0] for r in rows]

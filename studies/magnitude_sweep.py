@@ -77,7 +77,7 @@ def tip_tilt_point(case, magnitude, controller, quick, rng):
         var.append(lq.residual_variance(des.controller, psd.mode(axis), loop, nv[axis])[0])
         orders.append(des.order)
         fudges.append(des.fudge)
-    return {"tt_rms_mas": math.sqrt(np.mean(var)), "order": int(np.mean(orders)),
+    return {"tt_rms_mas": math.sqrt(np.mean(var)), "order": int(round(np.mean(orders))),
             "fudge": float(np.exp(np.mean(np.log(fudges))))}
 
 

@@ -81,3 +81,28 @@ def test_margins_of_one_mode_ignore_the_other_modes_states():
         assert m.og_range == pytest.approx(alone.og_range, rel=1e-9)
         assert m.phase_margin_deg == pytest.approx(alone.phase_margin_deg, rel=1e-9)
     assert lq.margins(lq.integrator(0.5, fs=FS), LOOP)[0].og_range[1] == pytest.approx(2.0)
+
+
+def test_per_mode_route_equals_the_whole_loop():
+    # a decoupled controller on a PSD table is scored mode by mode when its realisation
+    # splits into independent blocks; a decoupled realisation that does not (a similarity
+    # transform mixes the states) takes the whole loop; both give the whole loop's numbers
+    import control
+
+    from lqgdesign.analysis._closed_loop import closed_loop_matrices
+    from lqgdesign.analysis._variance import _output_variance
+
+    psd = lq.Psd.from_model(lq.DisturbanceModel.stack([V(1.0, 0.5, 3.0, fs=FS),
+                                                       V(20.0, 0.05, 2.0, fs=FS)]))
+    nv = np.array([0.1, 0.2])
+    integ = lq.integrator([0.4, 0.3], fs=FS, leak=[1.0, 0.99])
+    T = np.array([[1.0, 0.5], [0.3, 1.0]])
+    mixed = control.ss(T @ integ.A @ np.linalg.inv(T), T @ integ.B,
+                       integ.C @ np.linalg.inv(T), integ.D, 1 / FS)
+    cl = closed_loop_matrices(integ, LOOP)
+    whole = _output_variance(cl, cl.C[:2], cl.D[:2], psd, nv)
+    for ctrl in (integ, mixed, hybrid([lq.integrator(0.4, fs=FS),
+                                       lq.integrator(0.3, fs=FS, leak=0.99)])):
+        np.testing.assert_allclose(lq.residual_variance(ctrl, psd, LOOP, nv), whole, rtol=1e-10)
+    # one unstable mode makes the whole loop's variance infinite, on every route
+    assert np.all(np.isinf(lq.residual_variance(lq.integrator([0.4, 1.5], fs=FS), psd, LOOP, nv)))

@@ -144,3 +144,8 @@ def test_pyramid_noise_per_mode():
     assert var[7] == pytest.approx(var[0] / 16) and var[8] == var[7]
     with pytest.raises(lq.LqgDesignError, match="modes"):
         p.modal_variance(13.25, [1])
+    # a modulation under 1 lambda/D caps every mode at tip-tilt's noise, never above it
+    small = lq.disturbances.PyramidNoise(modulation=0.5)
+    low = small.modal_variance(13.25, [2, 4, 11])
+    tip_small = small.variance(13.25) / lq.disturbances.MAS_PER_RAD**2 * (38.5 / 4) ** 2 * 1e18
+    np.testing.assert_allclose(low, tip_small)

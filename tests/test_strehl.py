@@ -102,6 +102,7 @@ def test_bench_estimator():
     (lambda: strehl_from_psf(-np.ones((3, 3)), np.ones((3, 3))), "psf"),
     (lambda: strehl_from_psf(np.ones((3, 3)), np.ones((3, 3)), transmission=1.5), "transmission"),
     (lambda: strehl_from_psf(np.full((3, 3), np.nan), np.ones((3, 3))), "NaN"),
+    (lambda: strehl_from_psf(np.ones((3, 3)), np.ones((4, 4))), "same shape"),
 ])
 def test_strehl_bad_input(call, match):
     with pytest.raises(lq.LqgDesignError, match=match):

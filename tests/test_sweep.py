@@ -54,9 +54,11 @@ def test_output_is_written_and_resumed(tmp_path, suffix):
     path = tmp_path / f"sweep{suffix}"
     full = lq.sweep(_point, GRID, scheduler="serial", seed=2, output=path, progress=False)
     read = pd.read_csv(path) if suffix == ".csv" else pd.read_parquet(path)
+    assert (read.pop("seed") == 2).all()
     pd.testing.assert_frame_equal(read, full, check_exact=True)
     # drop two points from the file, as an interrupted sweep would leave it
     partial = full.drop(index=[1, 4])
+    partial.insert(1, "seed", 2)
     if suffix == ".csv":
         partial.to_csv(path, index=False)
     else:
@@ -67,7 +69,38 @@ def test_output_is_written_and_resumed(tmp_path, suffix):
     pd.testing.assert_frame_equal(again, full, check_exact=True)
     with pytest.raises(lq.LqgDesignError, match="other parameters"):
         lq.sweep(_point, {"gain": [0.3], "freq": [5.0]}, scheduler="serial", output=path,
-                 progress=False)
+                 seed=2, progress=False)
+    with pytest.raises(lq.LqgDesignError, match="seed 2"):
+        lq.sweep(_point, GRID, scheduler="serial", output=path, seed=3, progress=False)
+
+
+def _label(name, rng):
+    return {"length": len(name)}
+
+
+def test_string_parameters_resume_exactly(tmp_path):
+    path = tmp_path / "labels.csv"
+    grid = {"name": ["01", "", "NA", "None"]}
+    first = lq.sweep(_label, grid, scheduler="serial", output=path, progress=False)
+    again = lq.sweep(_label, grid, scheduler="serial", output=path, progress=False)
+    assert first["length"].tolist() == again["length"].tolist() == [2, 0, 2, 4]
+
+
+def _bad_returns(gain, freq, rng):
+    if gain == 0.2:
+        return {"gain": 1.0}                 # would overwrite the parameter
+    if gain == 0.4:
+        return [1.0, 2.0]                    # not a scalar
+    return 1.0
+
+
+def test_bad_returns_are_failing_points_and_the_others_run():
+    with pytest.raises(lq.SweepError) as info:
+        lq.sweep(_bad_returns, GRID, scheduler="serial", progress=False)
+    assert [f[0] for f in info.value.failures] == [0, 1, 2, 3]
+    assert "names a parameter" in info.value.failures[0][2]
+    assert "scalars" in info.value.failures[2][2]
+    assert info.value.results["point"].tolist() == [4, 5]
 
 
 def _fails_at_gain_04(gain, freq, rng):
@@ -120,5 +153,7 @@ def test_bad_options(tmp_path):
         lq.sweep(_point, GRID, scheduler="serial", seed=-1, progress=False)
     with pytest.raises(lq.LqgDesignError, match="n_workers"):
         lq.sweep(_point, GRID, n_workers=0, progress=False)
+    with pytest.raises(lq.LqgDesignError, match="n_workers"):
+        lq.sweep(_point, GRID, scheduler="serial", n_workers=2, progress=False)
     with pytest.raises(lq.LqgDesignError, match="func"):
         lq.sweep(42, GRID, scheduler="serial", progress=False)

@@ -138,6 +138,9 @@ def strehl_from_psf(psf, psf_ref, *, transmission: float = PHASE_PLATE_TRANSMISS
         if np.any(arr < 0):
             raise LqgDesignError(f"{name} must be >= 0 everywhere (an image)")
         images.append(arr)
+    if images[0].shape != images[1].shape:
+        raise LqgDesignError(f"psf and psf_ref must have the same shape (same sampling), got "
+                             f"{images[0].shape} and {images[1].shape}")
     t = v.positive("transmission", transmission)
     if t > 1:
         raise LqgDesignError(f"transmission must be in (0, 1], got {transmission!r}")

@@ -26,7 +26,13 @@ import numpy as np
 
 from .. import _validate as v
 from .._linalg import freqresp, stein
-from ..controllers._base import as_statespace, controller_matrices, is_decoupled, mode_matrices
+from ..controllers._base import (
+    as_statespace,
+    controller_matrices,
+    is_decoupled,
+    mode_matrices,
+    mode_partition,
+)
 from ..errors import LqgDesignError
 from ..loop import Loop, require_loop
 from ..models import DisturbanceModel, Psd, require_disturbance
@@ -90,14 +96,18 @@ def _signal_variance(controller, disturbance, loop, noise_var, group) -> np.ndar
     nv = v.per_mode("noise_var", noise_var, m, allow_zero=True)
     _check_rate(disturbance, loop)
     if m > 1 and isinstance(disturbance, Psd) and is_decoupled(controller):
-        # independent modes, decoupled controller: one small loop per mode instead of the
-        # frequency response of the whole closed loop (42 modes: 0.04 s instead of 13 s)
+        # independent modes, a controller made of independent blocks: one small loop per
+        # mode instead of the frequency response of the whole loop (42 modes: 0.01 s
+        # instead of 13 s); any other decoupled realisation takes the whole loop
         mats = controller_matrices(controller, fs=loop.fs, n_modes=m)
-        og = loop.og_vector(m)
-        return np.concatenate([
-            _signal_variance(as_statespace(*mode_matrices(*mats, i), loop.fs),
-                             disturbance.mode(i), Loop(loop.fs, loop.delay, og[i]), nv[i], group)
-            for i in range(m)])
+        if mode_partition(*mats[:3]) is not None:
+            og = loop.og_vector(m)
+            out = np.concatenate([
+                _signal_variance(as_statespace(*mode_matrices(*mats, i), loop.fs),
+                                 disturbance.mode(i), Loop(loop.fs, loop.delay, og[i]), nv[i],
+                                 group)
+                for i in range(m)])
+            return out if np.all(np.isfinite(out)) else np.full(m, np.inf)
     cl = closed_loop_matrices(controller, loop)
     if cl.n_modes != m:
         raise LqgDesignError(f"controller has {cl.n_modes} channel(s), the disturbance {m}")

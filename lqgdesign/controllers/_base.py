@@ -85,6 +85,41 @@ def controller_matrices(controller, *, fs: float | None = None, n_modes: int | N
     return tuple(mats)
 
 
+def mode_states(A, B, C, i) -> np.ndarray:
+    """Boolean mask of the states of mode ``i``: reached from its input and reaching its
+    output through the entries of ``A`` above rounding (see :func:`mode_matrices`)."""
+    b, c = B[:, i], C[i]
+    scale = max(np.max(np.abs(A), initial=0.0), 1e-300)
+    link = np.abs(A) > 1e-13 * scale                 # link[j, k]: state k drives state j
+    keep_f = np.abs(b) > 1e-13 * max(np.max(np.abs(b), initial=0.0), 1e-300)
+    keep_b = np.abs(c) > 1e-13 * max(np.max(np.abs(c), initial=0.0), 1e-300)
+    for _ in range(A.shape[0]):
+        grow_f = keep_f | link[:, keep_f].any(axis=1)
+        grow_b = keep_b | link[keep_b].any(axis=0)
+        if np.array_equal(grow_f, keep_f) and np.array_equal(grow_b, keep_b):
+            break
+        keep_f, keep_b = grow_f, grow_b
+    return keep_f & keep_b
+
+
+def mode_partition(A, B, C):
+    """The state masks of every mode when they split the controller into independent
+    blocks (disjoint, and no entry of ``A``, ``B`` or ``C`` links two blocks); else None."""
+    m = B.shape[1]
+    masks = [mode_states(A, B, C, i) for i in range(m)]
+    owner = np.full(A.shape[0], -1)
+    for i, s in enumerate(masks):
+        if np.any(owner[s] >= 0):
+            return None
+        owner[s] = i
+    for i, s in enumerate(masks):
+        other = (owner != i)
+        if (np.any(A[np.ix_(s, other)]) or np.any(A[np.ix_(other, s)])
+                or np.any(np.delete(B[s], i, axis=1)) or np.any(np.delete(C[:, s], i, axis=0))):
+            return None
+    return masks
+
+
 def mode_matrices(A, B, C, D, i):
     """``(A, b, c, d)`` of mode ``i`` of a decoupled controller, on the states its input
     reaches and that reach its output.
@@ -94,19 +129,8 @@ def mode_matrices(A, B, C, D, i):
     (a pure integrator on another mode puts one at 1). States are kept when linked to
     ``b`` forward and to ``c`` backward through the entries of ``A`` above rounding.
     """
-    b, c, d = B[:, [i]], C[[i]], D[i, i]
-    scale = max(np.max(np.abs(A), initial=0.0), 1e-300)
-    link = np.abs(A) > 1e-13 * scale                 # link[j, k]: state k drives state j
-    keep_f = np.abs(b[:, 0]) > 1e-13 * max(np.max(np.abs(b), initial=0.0), 1e-300)
-    keep_b = np.abs(c[0]) > 1e-13 * max(np.max(np.abs(c), initial=0.0), 1e-300)
-    for _ in range(A.shape[0]):
-        grow_f = keep_f | link[:, keep_f].any(axis=1)
-        grow_b = keep_b | link[keep_b].any(axis=0)
-        if np.array_equal(grow_f, keep_f) and np.array_equal(grow_b, keep_b):
-            break
-        keep_f, keep_b = grow_f, grow_b
-    s = keep_f & keep_b
-    return (A[np.ix_(s, s)], b[s], c[:, s], np.array([[d]]))
+    s = mode_states(A, B, C, i)
+    return (A[np.ix_(s, s)], B[s][:, [i]], C[[i]][:, s], np.array([[D[i, i]]]))
 
 
 def is_decoupled(controller) -> bool:

@@ -165,7 +165,7 @@ class PyramidNoise:
         where ``(n + 1) / 2`` cycles per pupil exceed ``modulation`` (lambda/D), the
         pyramid measures the phase itself and the noise is the same on every mode::
 
-            var_j = var(a_tip) (2 / min(n + 1, 2 modulation))^2.
+            var_j = var(a_tip) (2 / min(n + 1, max(2 modulation, 2)))^2.
 
         An order-of-magnitude model (the pyramid's exact sensitivity curve depends on
         its optics); it keeps tip-tilt exactly at :meth:`variance`.
@@ -183,7 +183,8 @@ class PyramidNoise:
                            for j in np.atleast_1d(np.asarray(modes, dtype=object))])
         if orders.size == 0:
             raise LqgDesignError("modes must hold at least one Noll index >= 2")
-        return a_tip * (2.0 / np.minimum(orders + 1, 2 * self.modulation)) ** 2
+        # the cap is never below tip-tilt's n + 1 = 2, so tip-tilt keeps var(a_tip)
+        return a_tip * (2.0 / np.minimum(orders + 1, max(2 * self.modulation, 2.0))) ** 2
 
     def series(self, n_steps, magnitude, *, seed=None) -> np.ndarray:
         """White Gaussian noise to add to tip and tilt measurements, shape (n_steps, 2), mas.
