@@ -29,8 +29,8 @@ one-sided::
 ``+`` for even ``j``, ``-`` for odd ``j``, ``H = 0`` for ``m = 0`` (the ``sin 2m psi`` term
 is odd in ``x`` and vanishes); layers add with their Cn2 weights. ``G`` and ``H`` are
 integrated (trapezoid, nodes resolving the ``1/q`` scale and the Bessel oscillation) on
-``q`` in ``[1e-4, 100]`` at 160 points per decade (the single-layer notches need it: half-
-decade band powers are then within 0.7 % of a 320-point table, and within 2.2 % of
+``q`` in ``[1e-4, 100]`` at 160 points per decade (the single-layer notches need it:
+half-decade band powers are then within 0.7 % of a 320-point table, and within 2.2 % of
 :class:`AtmosphericTilt` for tip-tilt on the ESO 35-layer profile, 3.2 % for one layer),
 interpolated log-log, and continued by power laws: above ``q = 100`` the Kolmogorov
 ``q^(-17/3)`` (Conan et al. 1995, all radial orders), its constant the mean over the last
