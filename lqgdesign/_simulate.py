@@ -239,10 +239,7 @@ def simulate_split(controller, d, loop: Loop, noise_var, *, slow, fast, noise=No
         Source of the noise draw.
     """
     require_loop(loop)
-    A, B, Cc, Dc, Ca, Da, fs = _actuated(controller, slow, fast)
-    if abs(fs - loop.fs) > 1e-9 * loop.fs:
-        raise LqgDesignError(f"controller dt = {1 / fs:g} s does not match the loop rate: dt "
-                             f"must be 1/fs = {loop.dt:g} s")
+    A, B, Cc, Dc, Ca, Da, fs = _actuated(controller, slow, fast, loop.fs)
     one_d = np.ndim(d) == 1
     d = v.series("d", d)
     n_steps, m = d.shape
@@ -270,11 +267,9 @@ def _split_step_by_step(controller, slow, fast, loop, d, w):
     n_steps, m = d.shape
     acts = []
     for act in (slow, fast):
-        g = act.discrete(fs=loop.fs)
-        mats = [np.asarray(getattr(g, k), dtype=float) for k in "ABCD"]
-        n = mats[0].shape[0]
-        mats[1], mats[2] = mats[1].reshape(n, 1), mats[2].reshape(1, n)
-        acts.append((mats, np.inf if act.stroke is None else act.stroke, np.zeros((m, n))))
+        mats = act.matrices(fs=loop.fs)
+        acts.append((mats, np.inf if act.stroke is None else act.stroke,
+                     np.zeros((m, mats[0].shape[0]))))
     og = loop.og_vector(m)
     delay = loop.delay
     x = np.zeros(A.shape[0])

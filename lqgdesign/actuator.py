@@ -114,6 +114,17 @@ class Actuator:
         fs : float
             Frame rate in Hz (> 0).
         """
+        return control.ss(*self.matrices(fs=fs), 1.0 / fs, inputs=["u"], outputs=["a"],
+                          name="actuator")
+
+    def matrices(self, *, fs):
+        """``(A, B, C, D)`` of :meth:`discrete`, shaped (n, n), (n, 1), (1, n), (1, 1).
+
+        Parameters
+        ----------
+        fs : float
+            Frame rate in Hz (> 0).
+        """
         fs = v.positive("fs", fs)
         Ac, Bc, Cc = self.continuous()
         n = Ac.shape[0]
@@ -133,7 +144,7 @@ class Actuator:
             raise LqgDesignError(
                 f"bandwidth {self.bandwidth:g} Hz is too large to discretise at fs = {fs:g} Hz; "
                 "use inf for an ideal actuator")
-        return control.ss(A, B, C, D, 1.0 / fs, inputs=["u"], outputs=["a"], name="actuator")
+        return A, B, C, D
 
     def response(self, freqs, *, fs) -> np.ndarray:
         """Complex frequency response ``a / u`` of :meth:`discrete` at ``freqs`` (Hz).

@@ -36,30 +36,24 @@ from ._variance import _check_rate, _output_variance
 __all__ = ["SplitAnalysis", "split_analysis", "split_correction", "stroke_psd"]
 
 
-def _actuated(controller, slow, fast):
+def _actuated(controller, slow, fast, fs=None):
     """``(A, B, Cc, Dc, Ca, Da, fs)``: from ``y`` to the correction ``c`` (m rows) and to the
-    positions ``[a_s0, a_f0, a_s1, a_f1, ..]`` (2 m rows), with shared states."""
+    positions ``[a_s0, a_f0, a_s1, a_f1, ..]`` (2 m rows), with shared states; the
+    controller's rate must be ``fs`` when given."""
     for name, act in (("slow", slow), ("fast", fast)):
         if not isinstance(act, Actuator):
             raise LqgDesignError(f"{name} must be an lqgdesign.Actuator, got "
                                  f"{type(act).__name__}")
-    A, B, C, D = controller_matrices(controller, split=True)
+    A, B, C, D = controller_matrices(controller, fs=fs, split=True)
     m = B.shape[1]
     if D.shape[0] != 2 * m:
         raise LqgDesignError(
             "controller must be a split controller (lqgdesign.controllers.with_split: "
             f"u_slow and u_fast per mode), got {D.shape[0]} outputs for {m} inputs")
     fs = 1.0 / controller.dt
-    per_mode = []
-    for act in (slow, fast):
-        g = act.discrete(fs=fs)
-        per_mode.append([np.asarray(getattr(g, k), dtype=float) for k in "ABCD"])
     # actuator bank: inputs [u_s0, u_f0, ..], outputs [a_s0, a_f0, ..]
-    blocks = [per_mode[0], per_mode[1]] * m
-    Ag = sla.block_diag(*[b[0] for b in blocks])
-    Bg = sla.block_diag(*[b[1].reshape(-1, 1) for b in blocks])
-    Cg = sla.block_diag(*[b[2].reshape(1, -1) for b in blocks])
-    Dg = sla.block_diag(*[b[3].reshape(1, 1) for b in blocks])
+    blocks = [slow.matrices(fs=fs), fast.matrices(fs=fs)] * m
+    Ag, Bg, Cg, Dg = (sla.block_diag(*[b[k] for b in blocks]) for k in range(4))
     n, ng = A.shape[0], Ag.shape[0]
     As = np.block([[A, np.zeros((n, ng))], [Bg @ C, Ag]])
     Bs = np.vstack([B, Bg @ D])
@@ -90,10 +84,7 @@ def split_correction(controller, *, slow, fast) -> control.StateSpace:
 def _stroke_rows(controller, slow, fast, loop):
     """The closed loop of the correction and its rows for the positions ``a``."""
     require_loop(loop)
-    A, B, C, D, Ca, Da, fs = _actuated(controller, slow, fast)
-    if abs(fs - loop.fs) > 1e-9 * loop.fs:
-        raise LqgDesignError(f"controller dt = {1 / fs:g} s does not match the loop rate: dt "
-                             f"must be 1/fs = {loop.dt:g} s")
+    A, B, C, D, Ca, Da, fs = _actuated(controller, slow, fast, loop.fs)
     cl = closed_loop_matrices(as_statespace(A, B, C, D, fs), loop)
     m = cl.n_modes
     Cy, Dy = cl.C[2 * m:], cl.D[2 * m:]               # y rows of the closed loop

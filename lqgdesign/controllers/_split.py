@@ -155,10 +155,8 @@ def _post_filter(split: SplitFilter, compensate: Actuator | None):
     Af, Bf, Cf, Df = (np.asarray(getattr(F, k), dtype=float) for k in "ABCD")
     if compensate is None:
         return Af, Bf, np.vstack([Cf, -Cf]), np.vstack([Df, 1.0 - Df])
-    G = compensate.discrete(fs=split.fs)
-    Ag, Bg, Cg, Dg = (np.asarray(getattr(G, k), dtype=float) for k in "ABCD")
+    Ag, Bg, Cg, Dg = compensate.matrices(fs=split.fs)
     nf, ng = Af.shape[0], Ag.shape[0]
-    Bg, Cg = Bg.reshape(ng, 1), Cg.reshape(1, ng)
     A = np.block([[Af, np.zeros((nf, ng))], [Bg @ Cf, Ag]])
     B = np.vstack([Bf, Bg @ Df])
     # slow: z = Cf xf + Df u; fast: u - (Cg xg + Dg z)

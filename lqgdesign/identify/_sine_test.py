@@ -267,9 +267,9 @@ def simulate_sine_test(actuator, freqs, *, fs, amplitude, periods: float = 20.0,
     if lost and max(lost) >= f.size:
         raise LqgDesignError(f"lost must hold test indices in [0, {f.size}), got {sorted(lost)}")
     gen = v.rng(seed)
-    g = actuator.discrete(fs=fs)
+    mats = actuator.matrices(fs=fs)
     # the lead-in lets the actuator's slowest transient decay by e^-30
-    rho = spectral_radius(np.asarray(g.A, dtype=float)) if g.nstates else 0.0
+    rho = spectral_radius(mats[0]) if mats[0].size else 0.0
     settle = 0 if rho == 0 else math.ceil(30 / -math.log(rho))
     out = []
     for i, fi in enumerate(f):
@@ -278,8 +278,7 @@ def simulate_sine_test(actuator, freqs, *, fs, amplitude, periods: float = 20.0,
         k = np.arange(-lead, n)
         w = 2 * np.pi * fi * k / fs
         cmd = amp * np.column_stack([np.sin(w), np.cos(w)])
-        pos = np.column_stack([np.asarray(
-            _lsim_siso(g, cmd[:, j])) for j in range(2)])[lead:]
+        pos = np.column_stack([lsim(*mats, cmd[:, [j]])[:, 0] for j in range(2)])[lead:]
         if sd > 0:
             walk = np.cumsum(gen.standard_normal((n, 2)), axis=0)
             walk = uniform_filter1d(walk, size=max(1, n // 10), axis=0, mode="nearest")
@@ -295,8 +294,3 @@ def simulate_sine_test(actuator, freqs, *, fs, amplitude, periods: float = 20.0,
         out.append(pos)
     return out
 
-
-def _lsim_siso(sys, u):
-    A, B, C, D = (np.asarray(getattr(sys, k), dtype=float) for k in "ABCD")
-    n = A.shape[0]
-    return lsim(A, B.reshape(n, 1), C.reshape(1, n), D.reshape(1, 1), u[:, None])[:, 0]
