@@ -281,12 +281,11 @@ def _kernel_eval(q, n, m, beta):
     """``G_n(q)`` (m = 0) or ``H_nm(q)``, interpolated and continued (module docstring)."""
     q_grid, vals = _kernel(n, m, float(beta))
     q = np.asarray(q, dtype=float)
-    out = np.interp(np.log(np.clip(q, q_grid[0], q_grid[-1])), np.log(q_grid), vals)
+    log_q = np.log(np.clip(q, q_grid[0], q_grid[-1]))
     # log-log interpolation where the kernel keeps one sign (G always; H mostly)
     pos = np.all(vals > 0)
-    if pos:
-        out = np.exp(np.interp(np.log(np.clip(q, q_grid[0], q_grid[-1])), np.log(q_grid),
-                               np.log(vals)))
+    out = (np.exp(np.interp(log_q, np.log(q_grid), np.log(vals))) if pos
+           else np.interp(log_q, np.log(q_grid), vals))
     hi = q > q_grid[-1]
     if np.any(hi):
         tail = q_grid >= q_grid[-1] / np.sqrt(10)

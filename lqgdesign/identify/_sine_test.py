@@ -150,9 +150,7 @@ def sine_test(freqs, centroids, *, fs, amplitude) -> SineTest:
     """
     fs = v.positive("fs", fs)
     amp = v.positive("amplitude", amplitude)
-    f = v.matrix("freqs", freqs, ndim=1)
-    if np.any(f <= 0):
-        raise LqgDesignError("freqs must be > 0 Hz")
+    f = _test_freqs(freqs)
     if not isinstance(centroids, (list, tuple)) or len(centroids) != f.size:
         raise LqgDesignError(
             f"centroids must be a list of {f.size} arrays of shape (n_i, 2), one per frequency")
@@ -174,6 +172,14 @@ def sine_test(freqs, centroids, *, fs, amplitude) -> SineTest:
     f.setflags(write=False)
     return SineTest(f, out["diameter"], out["gain"], out["std"], out["phase"], tuple(reasons),
                     amp, fs)
+
+
+def _test_freqs(freqs) -> np.ndarray:
+    """The test frequencies, checked: a finite 1-D array, every value > 0 Hz."""
+    f = v.matrix("freqs", freqs, ndim=1)
+    if np.any(f <= 0):
+        raise LqgDesignError("freqs must be > 0 Hz")
+    return f
 
 
 def _circle(f, c, fs, amp):
@@ -254,9 +260,7 @@ def simulate_sine_test(actuator, freqs, *, fs, amplitude, periods: float = 20.0,
         raise LqgDesignError(f"actuator must be an lqgdesign.Actuator, got "
                              f"{type(actuator).__name__}")
     fs, amp = v.positive("fs", fs), v.positive("amplitude", amplitude)
-    f = v.matrix("freqs", freqs, ndim=1)
-    if np.any(f <= 0):
-        raise LqgDesignError("freqs must be > 0 Hz")
+    f = _test_freqs(freqs)
     per = v.positive("periods", periods)
     sn = v.positive("noise", noise, allow_zero=True)
     sd = v.positive("drift", drift, allow_zero=True)
