@@ -63,8 +63,13 @@ class SimulationResult:
 
     def rms(self) -> np.ndarray:
         """Residual rms per mode (over the whole run)."""
-        r = self.residual.reshape(self.residual.shape[0], -1)
-        return np.sqrt(np.mean(r**2, axis=0))
+        return _rms(self.residual)
+
+
+def _rms(series) -> np.ndarray:
+    """Rms over time (axis 0) of every channel, flattened."""
+    x = series.reshape(series.shape[0], -1)
+    return np.sqrt(np.mean(x**2, axis=0))
 
 
 def simulate(controller, d, loop: Loop, noise_var=0.0, *, noise=None, seed=None,
@@ -195,13 +200,11 @@ class SplitSimulationResult:
 
     def rms(self) -> np.ndarray:
         """Residual rms per mode (over the whole run)."""
-        r = self.residual.reshape(self.residual.shape[0], -1)
-        return np.sqrt(np.mean(r**2, axis=0))
+        return _rms(self.residual)
 
     def stroke_rms(self) -> np.ndarray:
         """Rms position per mode and actuator, shape (n_modes, 2): slow, fast."""
-        a = self.position.reshape(self.position.shape[0], -1, 2)
-        return np.sqrt(np.mean(a**2, axis=0))
+        return _rms(self.position).reshape(-1, 2)
 
     def stroke_peak(self) -> np.ndarray:
         """Largest absolute position per mode and actuator, shape (n_modes, 2)."""
