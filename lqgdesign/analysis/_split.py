@@ -82,15 +82,16 @@ def split_correction(controller, *, slow, fast) -> control.StateSpace:
 
 
 def _stroke_rows(controller, slow, fast, loop):
-    """The closed loop of the correction and its rows for the positions ``a``."""
+    """The correction controller, its closed loop and the loop's rows for the positions."""
     require_loop(loop)
     A, B, C, D, Ca, Da, fs = _actuated(controller, slow, fast, loop.fs)
-    cl = closed_loop_matrices(as_statespace(A, B, C, D, fs), loop)
+    correction = as_statespace(A, B, C, D, fs, name="split_correction")
+    cl = closed_loop_matrices(correction, loop)
     m = cl.n_modes
     Cy, Dy = cl.C[2 * m:], cl.D[2 * m:]               # y rows of the closed loop
     rows_C = Da @ Cy
     rows_C[:, :A.shape[0]] += Ca                      # the correction's states come first
-    return cl, rows_C, Da @ Dy
+    return correction, cl, rows_C, Da @ Dy
 
 
 @dataclass(frozen=True, eq=False)
@@ -156,13 +157,12 @@ def split_analysis(controller, disturbance, loop: Loop, noise_var, *, slow,
     """
     require_disturbance(disturbance)
     _check_rate(disturbance, loop)
-    cl, Ca, Da = _stroke_rows(controller, slow, fast, loop)
+    correction, cl, Ca, Da = _stroke_rows(controller, slow, fast, loop)
     m = cl.n_modes
     if disturbance.n_modes != m:
         raise LqgDesignError(f"controller has {m} channel(s), the disturbance "
                              f"{disturbance.n_modes}")
     nv = v.per_mode("noise_var", noise_var, m, allow_zero=True)
-    correction = split_correction(controller, slow=slow, fast=fast)
     if not cl.stable:
         inf = np.full(m, np.inf)
         return SplitAnalysis(correction, inf, np.full((m, 2), np.inf), [], False)
@@ -198,6 +198,6 @@ def stroke_psd(controller, disturbance, loop: Loop, noise_var, *, slow, fast,
         Frequencies in Hz in [0, fs/2]; required for a model, None for a Psd.
     """
     _check_rate(require_disturbance(disturbance), loop)
-    cl, Ca, Da = _stroke_rows(controller, slow, fast, loop)
+    _, cl, Ca, Da = _stroke_rows(controller, slow, fast, loop)
     out = _output_psd(cl, Ca, Da, disturbance, noise_var, freqs)
     return out.reshape(out.shape[0], cl.n_modes, 2)
