@@ -24,7 +24,12 @@ import scipy.linalg as sla
 
 from .. import _validate as v
 from ..actuator import Actuator
-from ..controllers._base import as_statespace, controller_matrices, is_decoupled
+from ..controllers._base import (
+    as_statespace,
+    controller_matrices,
+    is_decoupled,
+    series_matrices,
+)
 from ..errors import LqgDesignError
 from ..loop import Loop, require_loop
 from ..models import require_disturbance
@@ -53,11 +58,8 @@ def _actuated(controller, slow, fast, fs=None):
     fs = 1.0 / controller.dt
     # actuator bank: inputs [u_s0, u_f0, ..], outputs [a_s0, a_f0, ..]
     blocks = [slow.matrices(fs=fs), fast.matrices(fs=fs)] * m
-    Ag, Bg, Cg, Dg = (sla.block_diag(*[b[k] for b in blocks]) for k in range(4))
-    n, ng = A.shape[0], Ag.shape[0]
-    As = np.block([[A, np.zeros((n, ng))], [Bg @ C, Ag]])
-    Bs = np.vstack([B, Bg @ D])
-    Ca, Da = np.hstack([Dg @ C, Cg]), Dg @ D
+    bank = tuple(sla.block_diag(*[b[k] for b in blocks]) for k in range(4))
+    As, Bs, Ca, Da = series_matrices((A, B, C, D), bank)
     S = np.kron(np.eye(m), np.ones((1, 2)))          # c_i = a_s,i + a_f,i
     return As, Bs, S @ Ca, S @ Da, Ca, Da, fs
 

@@ -85,6 +85,16 @@ def controller_matrices(controller, *, fs: float | None = None, n_modes: int | N
     return tuple(mats)
 
 
+def series_matrices(first, second):
+    """``(A, B, C, D)`` of ``first`` followed by ``second`` (its states after ``first``'s):
+    ``A = [[A1, 0], [B2 C1, A2]]``, ``B = [B1; B2 D1]``, ``C = [D2 C1, C2]``, ``D = D2 D1``."""
+    A1, B1, C1, D1 = first
+    A2, B2, C2, D2 = second
+    n1, n2 = A1.shape[0], A2.shape[0]
+    return (np.block([[A1, np.zeros((n1, n2))], [B2 @ C1, A2]]), np.vstack([B1, B2 @ D1]),
+            np.hstack([D2 @ C1, C2]), D2 @ D1)
+
+
 def mode_states(A, B, C, i) -> np.ndarray:
     """Boolean mask of the states of mode ``i``: reached from its input and reaching its
     output through the entries of ``A`` above rounding (see :func:`mode_matrices`)."""

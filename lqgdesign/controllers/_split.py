@@ -47,7 +47,7 @@ import scipy.optimize as so
 from .. import _validate as v
 from ..actuator import Actuator
 from ..errors import LqgDesignError
-from ._base import controller_matrices
+from ._base import as_statespace, controller_matrices, series_matrices
 
 __all__ = ["SplitFilter", "split_filter", "split_rtc_form", "with_split"]
 
@@ -189,21 +189,9 @@ def with_split(controller, split, *, compensate=None) -> control.StateSpace:
             f"got {type(compensate).__name__}")
     A, B, C, D = controller_matrices(controller, fs=split.fs)
     m = D.shape[0]
-    pa, pb, pc, pd = _post_filter(split, compensate)
-    Ap, Bp = sla.block_diag(*[pa] * m), sla.block_diag(*[pb] * m)
-    Cp, Dp = sla.block_diag(*[pc] * m), sla.block_diag(*[pd] * m)
-    n, npf = A.shape[0], Ap.shape[0]
-    As = np.block([[A, np.zeros((n, npf))], [Bp @ C, Ap]])
-    Bs = np.vstack([B, Bp @ D])
-    Cs = np.hstack([Dp @ C, Cp])
-    Ds = Dp @ D
-    return control.ss(As, Bs, Cs, Ds, 1.0 / split.fs, inputs=[f"y[{i}]" for i in range(m)],
-                      outputs=_output_names(m), name="split_controller")
-
-
-def _output_names(n_modes: int) -> list[str]:
-    """``["u_slow[0]", "u_fast[0]", ...]``: the outputs of a split controller."""
-    return [f"u_{kind}[{i}]" for i in range(n_modes) for kind in ("slow", "fast")]
+    bank = tuple(sla.block_diag(*[part] * m) for part in _post_filter(split, compensate))
+    # as_statespace names the two outputs per mode u_slow[i], u_fast[i]
+    return as_statespace(*series_matrices((A, B, C, D), bank), split.fs, name="split_controller")
 
 
 def split_rtc_form(A1, B1, C1, split):
