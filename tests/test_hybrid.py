@@ -44,6 +44,27 @@ def test_hybrid_is_its_blocks_side_by_side():
         assert x.phase_margin_deg == pytest.approx(y.phase_margin_deg, rel=1e-9)
 
 
+def test_hybrid_on_interleaved_modes_is_the_permuted_hybrid():
+    # LQG on modes 1 and 3, integrators on 0, 2, 4: the frequency response is the
+    # consecutive hybrid's with rows and columns permuted, and the modes stay decoupled
+    _, _, lqg_tt, integ = _parts()
+    ctrl = hybrid([lqg_tt, integ], modes=[[1, 3], [0, 2, 4]])
+    ref = hybrid([lqg_tt, integ])
+    order = [1, 3, 0, 2, 4]                   # mode of the result at each consecutive place
+    z = np.exp(2j * np.pi * np.array([0.3, 12.0, 110.0]) / FS)
+    H, R = np.asarray(ctrl(z)), np.asarray(ref(z))
+    for a, i in enumerate(order):
+        for b, j in enumerate(order):
+            np.testing.assert_allclose(H[i, j], R[a, b], atol=1e-12)
+    assert np.max(np.abs(H[1, 0])) == 0.0 and np.max(np.abs(H[1, 1])) > 0
+    assert lq.controllers.is_decoupled(hybrid([integ, lq.integrator(0.2, fs=FS)],
+                                              modes=[[3, 0, 1], [2]]))
+    for bad in ([[0, 1], [2, 3]], [[0, 1], [2, 3, 3]], [[0, 1], [2, 3, 5]], [[0, 1.0],
+                [2, 3, 4]], [[0, 1]], "01234"):
+        with pytest.raises(lq.LqgDesignError, match="modes must"):
+            hybrid([lqg_tt, integ], modes=bad)
+
+
 def test_hybrid_in_rtc_form_and_with_the_split():
     _, _, lqg_tt, integ = _parts()
     ctrl = hybrid([lqg_tt, integ])
@@ -106,3 +127,53 @@ def test_per_mode_route_equals_the_whole_loop():
         np.testing.assert_allclose(lq.residual_variance(ctrl, psd, LOOP, nv), whole, rtol=1e-10)
     # one unstable mode makes the whole loop's variance infinite, on every route
     assert np.all(np.isinf(lq.residual_variance(lq.integrator([0.4, 1.5], fs=FS), psd, LOOP, nv)))
+
+
+def test_design_hybrid_from_pol():
+    # tip and tilt with a vibration under LQG, two smooth modes under integrators: the LQG
+    # blocks are design() on each column (deterministic, so identical), the integrator gains
+    # those of the exact model to within the flat optimum (residual within 2 %)
+    tt = V(1.5, 0.4, 6.0, fs=FS) + V(37.0, 0.002, 3.0, fs=FS)
+    model = lq.DisturbanceModel.stack([tt, tt, V(0.7, 0.7, 5.0, fs=FS), V(0.5, 0.7, 3.0, fs=FS)])
+    nv = np.array([0.2, 0.2, 0.5, 0.5])
+    rng = np.random.default_rng(3)
+    n = 12_000
+    pol = model.simulate(n, seed=rng) + rng.standard_normal((n, 4)) * np.sqrt(nv)
+    opts = {"orders": (4, 8), "fudges": (1.0, 3.0), "fine": False}
+    hyb = lq.tune.design_hybrid(pol, fs=FS, delay=2, lqg_modes=[1, 0], noise_var=nv, **opts)
+    assert hyb.lqg_modes == (0, 1) and hyb.integrator_modes == (2, 3)
+    assert lq.controllers.is_decoupled(hyb.controller)
+    z = np.exp(2j * np.pi * np.array([0.5, 37.0]) / FS)
+    for i, des in zip(hyb.lqg_modes, hyb.designs, strict=True):
+        alone = lq.design(pol[:, i], fs=FS, delay=2, noise_var=nv[i], **opts)
+        np.testing.assert_allclose(np.asarray(hyb.controller(z))[i, i],
+                                   np.ravel(alone.controller(z)), rtol=1e-10)
+        assert des.order == alone.order
+    exact = lq.residual_variance(hyb.controller, model, LOOP, nv)
+    best = lq.best_integrator_gain(model, LOOP, nv, leak=hyb.leak)[2:]
+    rest = lq.DisturbanceModel.stack([model.mode(2), model.mode(3)])
+    ref = lq.residual_variance(lq.integrator(best, fs=FS, leak=hyb.leak), rest, LOOP, nv[2:])
+    np.testing.assert_array_less(exact[2:], 1.02 * ref)
+    # the replay's scatter is that of a mean square of the replayed residual E p, whose
+    # variance is the residual plus the noise through E (||E||^2 < 2 at these gains): 4 sigma
+    # of a sample variance of n frames
+    sigma = np.sqrt(2 / n) * (exact[2:] + 2 * nv[2:])
+    np.testing.assert_array_less(np.abs(hyb.predicted_variance[2:] - exact[2:]), 4 * sigma)
+    # LQG on the vibrating modes beats the integrator on them
+    integ = lq.residual_variance(lq.integrator(lq.best_integrator_gain(model, LOOP, nv),
+                                               fs=FS), model, LOOP, nv)
+    assert np.all(exact[:2] < 0.5 * integ[:2])
+
+
+def test_design_hybrid_bad_input():
+    pol = np.random.default_rng(0).standard_normal((2048, 3))
+    for bad in ([3], [0, 0], [-1], [[0, 1]]):
+        with pytest.raises(lq.LqgDesignError, match="lqg_modes"):
+            lq.tune.design_hybrid(pol, fs=FS, lqg_modes=bad, noise_var=1.0)
+    for leak in (0.0, 1.5, np.nan):
+        with pytest.raises(lq.LqgDesignError, match="leak"):
+            lq.tune.design_hybrid(pol, fs=FS, lqg_modes=[], leak=leak, noise_var=1.0)
+    # all modes under integrators, stable over the og range
+    hyb = lq.tune.design_hybrid(pol, fs=FS, lqg_modes=[], noise_var=1.0, og_range=(0.5, 2.0))
+    assert hyb.designs == () and hyb.gains.shape == (3,)
+    assert all(m.og_range[1] > 2.0 for m in lq.margins(hyb.controller, LOOP))

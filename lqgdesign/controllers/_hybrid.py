@@ -1,18 +1,20 @@
 """The hybrid controller: chosen modes under LQG, the other modes under leaky integrators.
 
 MICADO's baseline: an LQG on the low-order modes (tip-tilt) and a leaky integrator on every
-other mode. :func:`hybrid` puts the controllers of consecutive groups of modes side by side,
-in mode order, as one block-diagonal ``control.StateSpace``::
+other mode. :func:`hybrid` puts the controllers of groups of modes side by side as one
+block-diagonal ``control.StateSpace``::
 
-    A = diag(A_1, .., A_g),  B = diag(B_1, ..),  C = diag(C_1, ..),  D = diag(D_1, ..),
+    A = diag(A_1, .., A_g),  B = diag(B_1, ..) P,  C = P^T diag(C_1, ..),  D = P^T diag(D_1, ..) P,
 
-so mode ``i`` of the result is mode ``i - m_1 - .. - m_{j-1}`` of group ``j``. It is a
-controller like any other: analysis, simulation, the RTC form and the split take it.
+with ``P`` the permutation that lists the modes group by group (``P y`` is the measurement
+of group 1, then of group 2, ...; the identity for consecutive groups in mode order). It is
+a controller like any other: analysis, simulation, the RTC form and the split take it.
 """
 
 from __future__ import annotations
 
 import control
+import numpy as np
 import scipy.linalg as sla
 
 from ..errors import LqgDesignError
@@ -21,15 +23,19 @@ from ._base import as_statespace, controller_matrices
 __all__ = ["hybrid"]
 
 
-def hybrid(controllers) -> control.StateSpace:
-    """One block-diagonal controller from controllers of consecutive groups of modes.
+def hybrid(controllers, *, modes=None) -> control.StateSpace:
+    """One block-diagonal controller from the controllers of groups of modes.
 
     Parameters
     ----------
     controllers : sequence of control.StateSpace
-        In mode order: each a controller from ``y`` to ``u`` for one or more modes
-        (an LQG on tip-tilt, :func:`lqgdesign.integrator` with one gain and leak per mode
-        for the rest, ...), all at the same rate.
+        Each a controller from ``y`` to ``u`` for one or more modes (an LQG on tip-tilt,
+        :func:`lqgdesign.integrator` with one gain and leak per mode for the rest, ...),
+        all at the same rate.
+    modes : sequence of sequences of int, optional
+        The modes of the result (0-based) each controller acts on, in its channel order:
+        together they must list every mode ``0 .. n - 1`` once. Default: consecutive
+        groups in the order of ``controllers``.
 
     Examples
     --------
@@ -43,6 +49,12 @@ def hybrid(controllers) -> control.StateSpace:
     >>> ctrl = lq.controllers.hybrid([lqg_tt, rest])
     >>> ctrl.ninputs, lq.controllers.is_decoupled(ctrl)
     (5, True)
+
+    The same with the LQG on modes 0 and 2 (of 0 to 4):
+
+    >>> ctrl = lq.controllers.hybrid([lqg_tt, rest], modes=[[0, 2], [1, 3, 4]])
+    >>> ctrl.ninputs
+    5
     """
     if isinstance(controllers, control.StateSpace) or not hasattr(controllers, "__len__") \
             or len(controllers) == 0:
@@ -60,5 +72,28 @@ def hybrid(controllers) -> control.StateSpace:
     A, B, C, D = (sla.block_diag(*[mm[k] for mm in mats]) for k in range(4))
     n, m = sum(mm[0].shape[0] for mm in mats), sum(mm[3].shape[0] for mm in mats)
     # reshape: block_diag gives (0, 0)-shaped blocks when no group has states
-    return as_statespace(A.reshape(n, n), B.reshape(n, m), C.reshape(m, n), D.reshape(m, m),
-                         1.0 / dts[0], name="hybrid")
+    A, B, C, D = A.reshape(n, n), B.reshape(n, m), C.reshape(m, n), D.reshape(m, m)
+    order = _mode_order(modes, [mm[3].shape[0] for mm in mats])
+    P = np.eye(m)[order]                          # (P y)_g = y[order[g]]
+    return as_statespace(A, B @ P, P.T @ C, P.T @ D @ P, 1.0 / dts[0], name="hybrid")
+
+
+def _mode_order(modes, sizes) -> list[int]:
+    """The modes of the result listed group by group (checked to be a permutation)."""
+    m = sum(sizes)
+    if modes is None:
+        return list(range(m))
+    what = (f"modes must give, for each of the {len(sizes)} controllers, the list of its "
+            f"modes (as many as its channels: {sizes}), together every mode 0..{m - 1} once")
+    if isinstance(modes, (str, bytes)) or not hasattr(modes, "__len__") \
+            or len(modes) != len(sizes):
+        raise LqgDesignError(f"{what}; got {modes!r}")
+    order = []
+    for group, size in zip(modes, sizes, strict=True):
+        idx = np.atleast_1d(np.asarray(group))
+        if idx.ndim != 1 or idx.size != size or not np.issubdtype(idx.dtype, np.integer):
+            raise LqgDesignError(f"{what}; got {modes!r}")
+        order.extend(int(i) for i in idx)
+    if sorted(order) != list(range(m)):
+        raise LqgDesignError(f"{what}; got {modes!r}")
+    return order

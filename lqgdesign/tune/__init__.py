@@ -22,12 +22,16 @@ from ._design import (
     design,
 )
 from ._gain import best_integrator_gain
+from ._hybrid import HYBRID_GAIN_GRID, HYBRID_LEAK, HybridDesign, design_hybrid
 from ._integrator import ROBUST_GRID_POINTS, IntegratorTuning, tune_integrator
 from ._probe import ProbeDesign, design_probe
 from ._robust import CHECK_POINTS, OPT_POINTS, RobustLqg, robust_lqg
 
-__all__ = ["CANDIDATE_DTYPE", "CHECK_POINTS", "COARSE_FUDGES", "COARSE_ORDERS",
-           "DESIGN_HOLDOUT", "DESIGN_METHODS", "DESIGN_MIN_STEPS", "HORIZON_TIMES",
-           "OPT_POINTS", "PILOT_ORDER", "ROBUST_GRID_POINTS", "ROBUST_SCORE_POINTS", "Close",
-           "Design", "IntegratorTuning", "ProbeDesign", "RobustLqg", "best_integrator_gain",
-           "design", "design_probe", "robust_lqg", "tune_integrator"]
+__all__ = [
+    "CANDIDATE_DTYPE", "CHECK_POINTS", "COARSE_FUDGES", "COARSE_ORDERS", "Close",
+    "DESIGN_HOLDOUT", "DESIGN_METHODS", "DESIGN_MIN_STEPS", "Design", "HORIZON_TIMES",
+    "HYBRID_GAIN_GRID", "HYBRID_LEAK", "HybridDesign", "IntegratorTuning", "OPT_POINTS",
+    "PILOT_ORDER", "ProbeDesign", "ROBUST_GRID_POINTS", "ROBUST_SCORE_POINTS", "RobustLqg",
+    "best_integrator_gain", "design", "design_hybrid", "design_probe", "robust_lqg",
+    "tune_integrator",
+]

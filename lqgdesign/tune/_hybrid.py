@@ -1,0 +1,205 @@
+"""The hybrid controller from POL telemetry: ``design()`` on chosen modes, tuned leaky
+integrators on the others.
+
+MICADO's baseline controls tip-tilt (and possibly a few more modes carrying vibrations,
+such as astigmatism) with an LQG, and every other mode with a leaky integrator whose gain
+CLOSE adapts on sky. :func:`design_hybrid` does both from one POL record: each LQG mode
+gets its own :func:`~lqgdesign.tune.design` (so the controller stays decoupled), and each
+integrator mode the gain that minimises its replayed residual variance
+(:func:`lqgdesign.analysis.replay_variance`: the POL played through the integrator's closed
+loop, with the exact correction for the POL's noise), the gain a converged CLOSE would
+settle on for that record. The blocks are put together by
+:func:`lqgdesign.controllers.hybrid`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import control
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from .. import _validate as v
+from ..analysis import replay_variance
+from ..controllers import hybrid, integrator
+from ..errors import LqgDesignError
+from ..identify import noise_variance
+from ..loop import Loop
+from ._design import Design, _input, _progress, design
+from ._gain import largest_stable_gain
+from ._robust import check_og_range
+
+__all__ = ["HYBRID_GAIN_GRID", "HYBRID_LEAK", "HybridDesign", "design_hybrid"]
+
+#: leak of the integrators of :func:`design_hybrid` (the MICADO baseline's leaky integrator)
+HYBRID_LEAK = 0.99
+#: gains scanned in the stable interval before the bounded refinement of each integrator
+HYBRID_GAIN_GRID = 24
+
+
+@dataclass(frozen=True, eq=False)
+class HybridDesign:
+    """Result of :func:`design_hybrid`.
+
+    Attributes
+    ----------
+    controller : control.StateSpace
+        The hybrid controller, from ``y`` to ``u`` on every mode of the POL.
+    lqg_modes : tuple of int
+        The modes (columns of the POL, 0-based) under LQG, in increasing order.
+    integrator_modes : tuple of int
+        The other modes, under leaky integrators, in increasing order.
+    designs : tuple of Design
+        One :func:`design` per LQG mode, in the order of ``lqg_modes``.
+    gains : (len(integrator_modes),) array
+        Integrator gain per integrator mode.
+    leak : float
+        The integrators' leak.
+    noise_var : (n_modes,) array
+        Measurement noise variance per mode (given, or estimated from the POL).
+    predicted_variance : (n_modes,) array
+        Residual variance per mode predicted from the record: the held-out replay of
+        each LQG design, the replay of the whole record for each integrator.
+    loop : Loop
+        The loop designed for.
+    time : float
+        Seconds the design took.
+    """
+
+    controller: control.StateSpace
+    lqg_modes: tuple
+    integrator_modes: tuple
+    designs: tuple
+    gains: np.ndarray
+    leak: float
+    noise_var: np.ndarray
+    predicted_variance: np.ndarray
+    loop: Loop
+    time: float
+
+
+def design_hybrid(pol, *, fs=None, delay=None, lqg_modes=(0, 1), leak=HYBRID_LEAK,
+                  noise_var=None, orders=None, fudges=None, method: str = "subspace",
+                  fine: bool = True, og_range=None, progress=None) -> HybridDesign:
+    """LQG on ``lqg_modes`` and tuned leaky integrators on the other modes, from POL data.
+
+    The LQG modes are designed one by one by :func:`design` (with ``orders``, ``fudges``,
+    ``method``, ``fine`` and ``og_range``). Each integrator mode ``i`` gets the gain
+    ``g`` minimising ``replay_variance(integrator(g, leak), pol_i)`` over the whole
+    record (the first ``delay`` + 100 frames warm the loop up): :data:`HYBRID_GAIN_GRID`
+    gains scanned in the stable interval ``(0, g_max)``, the best refined by bounded
+    scalar minimisation. With ``og_range = (lo, hi)``, ``g_max`` is the largest gain
+    still stable at og = ``hi``, so every mode is stable over the interval.
+
+    Parameters
+    ----------
+    pol : (n_steps, n_modes) array, or Telemetry
+        POL measurements of every mode (``n_steps >= 1024``), or a
+        :class:`lqgdesign.telemetry.Telemetry` (its ``.pol()``, ``.fs`` and ``.delay``).
+    fs : float
+        Frame rate in Hz (> 0; required for an array, must match a Telemetry's).
+    delay : int
+        Loop delay in frames (>= 1; default 2, or the Telemetry's).
+    lqg_modes : sequence of int
+        Columns of ``pol`` (0-based, distinct) controlled by an LQG; may be empty.
+        Default (0, 1): tip and tilt.
+    leak : float
+        Leak of the integrators, in (0, 1]. Default :data:`HYBRID_LEAK`.
+    noise_var : float or (n_modes,) array, optional
+        Measurement noise variance per mode (> 0); None estimates it with
+        :func:`lqgdesign.identify.noise_variance`.
+    orders, fudges : sequence, optional
+        The coarse search grids of each LQG :func:`design`.
+    method : str
+        ``"subspace"`` or ``"ar"``, for the LQG modes.
+    fine : bool
+        Run the fine stages of each LQG :func:`design`.
+    og_range : (float, float), optional
+        Interval of true optical-gain mismatch, ``0 < lo < hi``: robust LQG designs, and
+        integrator gains stable up to og = ``hi``.
+    progress : None, bool or callable
+        True prints progress lines; a callable receives each message string.
+
+    Returns
+    -------
+    HybridDesign
+
+    Raises
+    ------
+    LqgDesignError
+        What :func:`design` raises, ``lqg_modes`` naming a column that does not exist
+        (or twice), ``leak`` outside (0, 1], or an estimated noise variance that is
+        not finite and > 0.
+    """
+    t_start = time.perf_counter()
+    data, fs, delay = _input(pol, fs, delay)
+    m = data.shape[1]
+    say = _progress(progress)
+    lqg_set = _lqg_modes(lqg_modes, m)
+    rest = tuple(i for i in range(m) if i not in lqg_set)
+    lk = v.positive("leak", leak)
+    if lk > 1:
+        raise LqgDesignError(f"leak must be in (0, 1], got {leak!r}")
+    rng = None if og_range is None else check_og_range(og_range)
+    if noise_var is None:
+        nv = np.asarray(noise_variance(data, fs=fs), dtype=float).reshape(m)
+        if not np.all(np.isfinite(nv) & (nv > 0)):
+            raise LqgDesignError(
+                f"the estimated noise variance must be finite and > 0, got {nv}; pass noise_var")
+    else:
+        nv = v.per_mode("noise_var", noise_var, m)
+    loop = Loop(fs, delay)
+
+    designs: list[Design] = []
+    for i in lqg_set:
+        des = design(data[:, i], fs=fs, delay=delay, noise_var=nv[i], orders=orders,
+                     fudges=fudges, method=method, fine=fine, og_range=rng,
+                     progress=lambda msg, i=i: say(f"mode {i}: {msg}"))
+        designs.append(des)
+        say(f"mode {i}: LQG order {des.order}, fudge {des.fudge:.3g}")
+    gains, predicted = np.empty(len(rest)), np.empty(m)
+    g_max = largest_stable_gain(loop.with_og(1.0 if rng is None else rng[1]), leak=lk)
+    warm = delay + 100
+    for k, i in enumerate(rest):
+        gains[k], predicted[i] = _integrator_gain(data[:, [i]], loop, nv[i], lk, g_max, warm)
+        say(f"mode {i}: integrator gain {gains[k]:.4g}")
+    for i, des in zip(lqg_set, designs, strict=True):
+        predicted[i] = des.predicted_variance[0]
+    blocks = [des.controller for des in designs]
+    groups = [[i] for i in lqg_set]
+    if rest:
+        blocks.append(integrator(gains, fs=fs, leak=lk))
+        groups.append(list(rest))
+    controller = hybrid(blocks, modes=groups)
+    for arr in (gains, nv, predicted):
+        arr.setflags(write=False)
+    return HybridDesign(controller, lqg_set, rest, tuple(designs), gains, lk, nv, predicted,
+                        loop, time.perf_counter() - t_start)
+
+
+def _lqg_modes(lqg_modes, m) -> tuple:
+    idx = np.atleast_1d(np.asarray(lqg_modes, dtype=object))
+    what = f"lqg_modes must be distinct integers in [0, {m - 1}] (columns of pol)"
+    if idx.ndim != 1:
+        raise LqgDesignError(f"{what}, got {lqg_modes!r}")
+    out = sorted(v.integer("lqg_modes", i, minimum=0) for i in idx)
+    if len(set(out)) != len(out) or (out and out[-1] >= m):
+        raise LqgDesignError(f"{what}, got {lqg_modes!r}")
+    return tuple(out)
+
+
+def _integrator_gain(pol, loop, noise_var, leak, g_max, warm):
+    """The gain in (0, g_max) minimising the replayed residual of one mode, and that residual."""
+    def cost(g):
+        ctrl = integrator(g, fs=loop.fs, leak=leak)
+        return float(replay_variance(ctrl, pol, loop, noise_var, start=warm)[0])
+
+    grid = g_max * np.linspace(0.02, 0.98, HYBRID_GAIN_GRID)
+    vals = np.array([cost(g) for g in grid])
+    j = int(np.argmin(vals))
+    lo, hi = grid[max(j - 1, 0)], grid[min(j + 1, grid.size - 1)]
+    res = minimize_scalar(cost, bounds=(lo, hi), method="bounded",
+                          options={"xatol": 1e-5 * g_max})
+    return (float(res.x), float(res.fun)) if res.fun <= vals[j] else (float(grid[j]), vals[j])
