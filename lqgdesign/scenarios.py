@@ -1,4 +1,4 @@
-"""Ready-made disturbance scenarios with their exact PSDs (MICADO SCAO tip-tilt).
+"""Ready-made disturbance scenarios with their exact PSDs (MICADO SCAO tip-tilt and high orders).
 
 :func:`micado` builds the conditions of the MICADO study (design note): ELT
 (D = 38.5 m), 500 Hz loop with a 2-frame delay, pyramid WFS at 700 nm, PSF at
@@ -14,6 +14,13 @@ Each component is drawn with exactly the PSD stored in ``Scenario.psds`` (FFT
 synthesis for the atmosphere and windshake, the AR(2) state-space model for the
 vibrations), so ``minimum_variance(scenario.total_psd(), scenario.loop,
 scenario.noise_var)`` is the bound of the very disturbance series in ``.d``.
+
+:func:`micado_high_orders` is the same telescope and turbulence on Zernike modes beyond
+tip-tilt (nm of wavefront, :class:`~lqgdesign.disturbances.ModalAtmosphere`), with the
+pyramid noise per mode (:meth:`~lqgdesign.disturbances.PyramidNoise.modal_variance`) and,
+as an option, vibrations on the two astigmatisms (Noll 5 and 6), which MICADO expects but
+whose lines no public document fixes: their frequencies, dampings and amplitudes are the
+user's.
 """
 
 from __future__ import annotations
@@ -26,6 +33,7 @@ import numpy as np
 from . import _validate as v
 from .analysis._strehl import tip_tilt_strehl
 from .disturbances._atmosphere import ELT_DIAMETER, Atmosphere, AtmosphericTilt, Profile
+from .disturbances._modal import ModalAtmosphere
 from .disturbances._psd_series import fft_grid, grid_size, synthesize
 from .disturbances._vibrations import MICADO_DAMPING as MICADO_VIBRATION_DAMPING
 from .disturbances._vibrations import micado_vibrations, vibration_model
@@ -35,9 +43,10 @@ from .errors import LqgDesignError
 from .loop import Loop
 from .models import DisturbanceModel, Psd
 
-__all__ = ["MICADO_CASES", "MICADO_DELAY", "MICADO_DIAMETER", "MICADO_EQUIVALENT_WIND",
-           "MICADO_FS", "MICADO_MAGNITUDE", "MICADO_PSF_WAVELENGTH", "MICADO_WFS_WAVELENGTH",
-           "MICADO_WINDSHAKE_FACTOR", "MICADO_ZENITH", "Scenario", "micado"]
+__all__ = ["ASTIGMATISM", "MICADO_CASES", "MICADO_DELAY", "MICADO_DIAMETER",
+           "MICADO_EQUIVALENT_WIND", "MICADO_FS", "MICADO_HIGH_ORDERS", "MICADO_MAGNITUDE",
+           "MICADO_PSF_WAVELENGTH", "MICADO_WFS_WAVELENGTH", "MICADO_WINDSHAKE_FACTOR",
+           "MICADO_ZENITH", "Scenario", "micado", "micado_high_orders"]
 
 #: The cases of :func:`micado`, each adding one component to the previous.
 MICADO_CASES = ("atm", "atm+windshake", "atm+windshake+vibrations")
@@ -52,26 +61,31 @@ MICADO_WFS_WAVELENGTH = 700e-9
 MICADO_PSF_WAVELENGTH = 2200e-9
 MICADO_EQUIVALENT_WIND = 9.79
 MICADO_WINDSHAKE_FACTOR = 10.0
+#: Noll indices of the two astigmatisms (cos 2 theta, sin 2 theta)
+ASTIGMATISM = (5, 6)
+#: the default modes of :func:`micado_high_orders`: Noll 4 to 21, radial orders 2 to 5
+MICADO_HIGH_ORDERS = tuple(range(4, 22))
 
 
 @dataclass(frozen=True, eq=False)
 class Scenario:
-    """A noise-free tip-tilt disturbance, its loop, noise level and exact PSDs.
+    """A noise-free modal disturbance, its loop, noise level and exact PSDs.
 
     Attributes
     ----------
     case : str
-        One of :data:`MICADO_CASES`: the components included.
-    d : (n_steps, 2) array
-        The disturbance series d_k: tip and tilt in mas (noise free, frame averaged).
-    components : mapping of str to (n_steps, 2) array
-        Component name -> its series (mas), the parts summed in ``d``.
+        The components included: one of :data:`MICADO_CASES` for :func:`micado`,
+        ``"high-orders"`` or ``"high-orders+vibrations"`` for :func:`micado_high_orders`.
+    d : (n_steps, n_modes) array
+        The disturbance series d_k (noise free, frame averaged), in ``unit``.
+    components : mapping of str to (n_steps, n_modes) array
+        Component name -> its series, the parts summed in ``d``.
     psds : mapping of str to Psd
-        Component name -> the exact PSD (mas^2/Hz, on [0, fs/2]) of its series.
+        Component name -> the exact PSD (``unit``^2/Hz, on [0, fs/2]) of its series.
     loop : Loop
         Loop rate and delay (500 Hz, 2 frames for :func:`micado`).
-    noise_var : (2,) array
-        WFS noise variance per axis per frame at ``magnitude``, mas^2.
+    noise_var : (n_modes,) array
+        WFS noise variance per mode per frame at ``magnitude``, ``unit``^2.
     magnitude : float
         Guide-star magnitude in the sensing band.
     fs : float
@@ -84,6 +98,10 @@ class Scenario:
         Imaging (PSF) wavelength in m, used by :meth:`tip_tilt_strehl`.
     diameter : float
         Pupil diameter in m.
+    modes : tuple of int
+        Noll index of each column: (2, 3) for tip and tilt.
+    unit : str
+        ``"mas"`` (tip and tilt on sky) or ``"nm"`` (wavefront, the high orders).
     """
 
     case: str
@@ -98,6 +116,8 @@ class Scenario:
     wfs_wavelength: float
     psf_wavelength: float
     diameter: float
+    modes: tuple = (2, 3)
+    unit: str = "mas"
 
     def total_psd(self) -> Psd:
         """PSD of ``d``: the sum of the (independent) components' PSDs."""
@@ -153,22 +173,11 @@ def micado(case: str = "atm+windshake+vibrations", *, magnitude=MICADO_MAGNITUDE
         raise LqgDesignError(f"case must be one of {MICADO_CASES}, got {case!r}")
     damping = v.positive("vibration_damping", vibration_damping)
     mag = float(_magnitude(magnitude))
-    duration = v.positive("duration", duration)
-    n_steps = int(round(duration * MICADO_FS))
-    if n_steps < 2:
-        raise LqgDesignError(
-            f"duration must give at least 2 frames at {MICADO_FS:g} Hz, got {duration:g} s")
-    noise = PyramidNoise() if noise is None else noise
-    if not isinstance(noise, PyramidNoise) or noise.fs != MICADO_FS:
-        raise LqgDesignError(f"noise must be a PyramidNoise at fs = {MICADO_FS:g} Hz")
+    n_steps = _n_steps(duration)
+    noise = _pyramid_noise(noise)
     gen = v.rng(seed)
-    n_grid = grid_size(n_steps)
-    fs = MICADO_FS
-
-    profile = (Profile.single_layer(MICADO_EQUIVALENT_WIND) if equivalent_layer
-               else Profile.eso35_median())
-    tilt = AtmosphericTilt(Atmosphere(zenith_angle=MICADO_ZENITH, profile=profile),
-                           diameter=MICADO_DIAMETER)
+    n_grid, fs = grid_size(n_steps), MICADO_FS
+    tilt = AtmosphericTilt(_atmosphere(equivalent_layer), diameter=MICADO_DIAMETER)
     psds, series, models = {}, {}, {}
     psds["atm"] = tilt.sampled_psd(fs=fs, n_grid=n_grid)
     series["atm"] = synthesize(psds["atm"], n_steps, seed=gen)
@@ -184,12 +193,105 @@ def micado(case: str = "atm+windshake+vibrations", *, magnitude=MICADO_MAGNITUDE
         psds["vibrations"] = Psd(f, model.psd(f), fs)
         series["vibrations"] = model.simulate(n_steps, seed=gen)
         models["vibrations"] = model
+    return _scenario(case, series, psds, models, np.full(2, float(noise.variance(mag))), mag,
+                     modes=(2, 3), unit="mas")
+
+
+def micado_high_orders(*, modes=MICADO_HIGH_ORDERS, magnitude=MICADO_MAGNITUDE, duration=10.0,
+                       seed=None, equivalent_layer: bool = False,
+                       noise: PyramidNoise | None = None,
+                       astigmatism_vibrations=None) -> Scenario:
+    """The MICADO turbulence on Zernike modes beyond tip-tilt, in nm of wavefront.
+
+    The telescope, loop and turbulence of :func:`micado` (ELT pupil without obstruction,
+    500 Hz, delay 2, ESO 35-layer profile at 30 deg from zenith), seen on Noll modes
+    ``modes``: the exact sampled PSDs of :class:`~lqgdesign.disturbances.ModalAtmosphere`
+    and a series drawn with them (FFT synthesis), plus, with ``astigmatism_vibrations``,
+    damped lines on the two astigmatisms (AR(2) blocks, as the tip-tilt vibrations). The
+    noise is :meth:`PyramidNoise.modal_variance` at ``magnitude``. Building the PSD
+    tables of a new radial order takes about a second (once per process).
+
+    Parameters
+    ----------
+    modes : sequence of int
+        Noll indices (>= 4: tip and tilt are :func:`micado`'s), distinct. Default
+        :data:`MICADO_HIGH_ORDERS` (radial orders 2 to 5).
+    magnitude : float
+        Guide-star magnitude in the sensing band, finite and in [-5, 25]. Default 13.25.
+    duration : float
+        Length of the series in s (finite, > 0, at least 2 frames). Default 10.
+    seed : None, int or numpy.random.Generator
+        Source of the random draws (atmosphere first, then the vibrations).
+    equivalent_layer : bool
+        Use one layer at 9.79 m/s instead of the 35-layer profile. Default False.
+    noise : PyramidNoise or None
+        WFS noise model, with ``fs`` = 500 Hz. Default None: ``PyramidNoise()``.
+    astigmatism_vibrations : Vibration or sequence of Vibration, optional
+        Lines added to the astigmatisms (``modes`` must hold 5 and 6): each
+        :class:`~lqgdesign.disturbances.Vibration`'s ``rms_tip`` is read as the rms of
+        mode 5 and ``rms_tilt`` as that of mode 6, in nm. Default None: none.
+    """
+    js = tuple(v.integer("modes", j, minimum=4)
+               for j in np.atleast_1d(np.asarray(modes, dtype=object)))
+    if not js or len(set(js)) != len(js):
+        raise LqgDesignError(f"modes must be distinct Noll indices >= 4, got {modes!r}")
+    mag = float(_magnitude(magnitude))
+    n_steps = _n_steps(duration)
+    noise = _pyramid_noise(noise)
+    gen = v.rng(seed)
+    n_grid, fs = grid_size(n_steps), MICADO_FS
+    atm = ModalAtmosphere(modes=js, atmosphere=_atmosphere(equivalent_layer),
+                          diameter=MICADO_DIAMETER)
+    psds = {"atm": atm.sampled_psd(fs=fs, n_grid=n_grid)}
+    series = {"atm": synthesize(psds["atm"], n_steps, seed=gen)}
+    case = "high-orders"
+    if astigmatism_vibrations is not None:
+        if not set(ASTIGMATISM) <= set(js):
+            raise LqgDesignError(f"astigmatism_vibrations need modes to hold the astigmatisms "
+                                 f"{ASTIGMATISM}, got modes {js}")
+        model = vibration_model(astigmatism_vibrations, fs=fs)
+        cols = [js.index(j) for j in ASTIGMATISM]
+        f = psds["atm"].freqs
+        vib_psd = np.zeros((f.size, len(js)))
+        vib_psd[:, cols] = model.psd(f)
+        vib = np.zeros((n_steps, len(js)))
+        vib[:, cols] = model.simulate(n_steps, seed=gen)
+        psds["vibrations"], series["vibrations"] = Psd(f, vib_psd, fs), vib
+        case = "high-orders+vibrations"
+    nv = np.asarray(noise.modal_variance(mag, js), dtype=float)
+    return _scenario(case, series, psds, {}, nv, mag, modes=js, unit="nm")
+
+
+def _n_steps(duration) -> int:
+    duration = v.positive("duration", duration)
+    n_steps = int(round(duration * MICADO_FS))
+    if n_steps < 2:
+        raise LqgDesignError(
+            f"duration must give at least 2 frames at {MICADO_FS:g} Hz, got {duration:g} s")
+    return n_steps
+
+
+def _pyramid_noise(noise) -> PyramidNoise:
+    noise = PyramidNoise() if noise is None else noise
+    if not isinstance(noise, PyramidNoise) or noise.fs != MICADO_FS:
+        raise LqgDesignError(f"noise must be a PyramidNoise at fs = {MICADO_FS:g} Hz")
+    return noise
+
+
+def _atmosphere(equivalent_layer) -> Atmosphere:
+    profile = (Profile.single_layer(MICADO_EQUIVALENT_WIND) if equivalent_layer
+               else Profile.eso35_median())
+    return Atmosphere(zenith_angle=MICADO_ZENITH, profile=profile)
+
+
+def _scenario(case, series, psds, models, noise_var, magnitude, *, modes, unit) -> Scenario:
+    """The read-only Scenario of the MICADO telescope from its components."""
     for arr in series.values():
         arr.setflags(write=False)
     total = sum(series.values())
     total.setflags(write=False)
-    nv = np.full(2, float(noise.variance(mag)))
-    nv.setflags(write=False)
+    noise_var.setflags(write=False)
     return Scenario(case, total, MappingProxyType(series), MappingProxyType(psds),
-                    Loop(fs, MICADO_DELAY), nv, mag, fs, MappingProxyType(models),
-                    MICADO_WFS_WAVELENGTH, MICADO_PSF_WAVELENGTH, MICADO_DIAMETER)
+                    Loop(MICADO_FS, MICADO_DELAY), noise_var, magnitude, MICADO_FS,
+                    MappingProxyType(models), MICADO_WFS_WAVELENGTH, MICADO_PSF_WAVELENGTH,
+                    MICADO_DIAMETER, modes, unit)

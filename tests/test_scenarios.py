@@ -125,3 +125,38 @@ def test_psd_figure_and_study(full, tmp_path):
     assert study.main([str(out)]) == 0
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert [p.name for p in tmp_path.iterdir()] == ["psd.png"]     # no temporary left
+
+
+def test_high_orders_with_astigmatism_vibrations():
+    from lqgdesign.disturbances import Atmosphere, ModalAtmosphere, Vibration
+    from lqgdesign.scenarios import micado_high_orders
+
+    vibs = [Vibration(20.0, 0.002, 50.0, 30.0), Vibration(61.0, 0.002, 40.0, 20.0)]
+    sc = micado_high_orders(modes=(4, 6, 5), duration=20.0, seed=4, astigmatism_vibrations=vibs)
+    assert sc.case == "high-orders+vibrations" and sc.unit == "nm" and sc.modes == (4, 6, 5)
+    assert sc.d.shape == (10_000, 3) and not sc.d.flags.writeable
+    # atmosphere: the modal model's sampled PSD; noise: the pyramid's per-mode law
+    atm = ModalAtmosphere(modes=(4, 6, 5), atmosphere=Atmosphere(zenith_angle=30.0))
+    f = sc.psds["atm"].freqs
+    np.testing.assert_allclose(sc.psds["atm"].values, atm.sampled_psd(
+        fs=500.0, n_grid=2 * (f.size - 1)).values, rtol=1e-12)
+    np.testing.assert_allclose(sc.noise_var, PyramidNoise().modal_variance(13.25, (4, 6, 5)))
+    # vibrations on the astigmatisms only (rms_tip on mode 5, rms_tilt on mode 6), with
+    # their analytic variance in the PSD and, to the scatter of 20 s of two narrow lines
+    # (a few cycles of their 0.1 to 0.25 Hz correlation: 30 %), in the series
+    vib = sc.components["vibrations"]
+    assert np.all(vib[:, 0] == 0) and np.all(sc.psds["vibrations"].values[:, 0] == 0)
+    want = np.array([30.0**2 + 20.0**2, 50.0**2 + 40.0**2])
+    power = np.trapezoid(sc.psds["vibrations"].values[:, 1:], f, axis=0)
+    np.testing.assert_allclose(power, want, rtol=0.02)
+    np.testing.assert_allclose(vib[:, 1:].var(axis=0), want, rtol=0.3)
+    # the same seed draws the same atmosphere with or without the vibrations
+    plain = micado_high_orders(modes=(4, 6, 5), duration=20.0, seed=4)
+    assert plain.case == "high-orders"
+    np.testing.assert_array_equal(plain.d, sc.components["atm"])
+    for kwargs, name in (({"modes": (3, 5)}, "modes"), ({"modes": (5, 5)}, "modes"),
+                         ({"modes": (4, 5), "astigmatism_vibrations": vibs}, "astigmatism"),
+                         ({"modes": (5, 6), "astigmatism_vibrations": [1.0]}, "vibrations"),
+                         ({"modes": (5,), "duration": 0.001}, "duration")):
+        with pytest.raises(LqgDesignError, match=name):
+            micado_high_orders(**kwargs)
