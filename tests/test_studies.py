@@ -62,3 +62,39 @@ def test_lqg_parameters_quick(tmp_path):
     assert len(table) == 6 and set(table["axis"]) == {"tip", "tilt"}
     assert table["order"].isin([4, 8]).all() and (table["ratio_to_bound"] >= 1 - 1e-9).all()
     assert table["seed_bench_fudge"].tolist() == [100.0, 100.0, 100.0, 100.0, 1000.0, 1000.0]
+
+
+def test_astigmatism_quick(tmp_path):
+    study = _load("astigmatism")
+    assert study.main(["--quick", "--output", str(tmp_path)]) == 0
+    table = pd.read_csv(tmp_path / "astigmatism.csv").set_index(["controller", "mode"])
+    base = "atm+astigmatism lines: integrators"
+    hyb = "atm+astigmatism lines: LQG on astigmatism"
+    for j in (5, 6):
+        # the lines (70 nm per mode) defeat the integrator; the LQG brings the mode back to
+        # within 15 % of its atmosphere-only residual under the integrator
+        assert table.loc[(base, j), "exact_rms_nm"] > 60.0
+        assert table.loc[(hyb, j), "exact_rms_nm"] < 1.15 * table.loc[
+            ("atm only: integrators", j), "exact_rms_nm"]
+        assert table.loc[(hyb, j), "lqg_order"] > 0
+    # the mode without lines keeps the same integrator in both controllers
+    assert table.loc[(hyb, 4), "integrator_gain"] == table.loc[(base, 4), "integrator_gain"]
+    assert (tmp_path / "astigmatism.png").exists()
+
+
+def test_bench_case_quick(tmp_path):
+    study = _load("bench_case")
+    assert study.main(["--quick", "--output", str(tmp_path)]) == 0
+    table = pd.read_csv(tmp_path / "bench_case.csv")
+    full = table[table["vibration_scale"] == 1.0].set_index(["case", "line_fraction"])
+    # a stronger 48 Hz line pushes the atmosphere-only gain down (towards the seed's 0.02);
+    # the windshake asks for a high gain on the axis that carries it
+    assert full.loc[("atm", 0.3), "gain_tip"] < full.loc[("atm", 0.1), "gain_tip"]
+    assert full.loc[("atm+windshake", 0.3), "gain_tilt"] > 0.3
+    # orders 4 and 8 (the quick search) hold the atmosphere, the windshake and the 48 Hz
+    # line, not the four lines of the vibration case: the bound only where they suffice
+    designed = table[table["lqg_order"] > 0]
+    few_lines = designed[~designed["case"].str.contains("vibrations")]
+    assert (few_lines["lqg_rms_mas"] < 1.1 * few_lines["bound_rms_mas"]).all()
+    assert (designed["lqg_strehl"] > designed["integrator_strehl"]).all()
+    assert (tmp_path / "bench_case.png").exists()
