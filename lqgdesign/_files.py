@@ -1,4 +1,5 @@
-"""Atomic file writing shared by every stage that writes files (private)."""
+"""File plumbing shared by every stage that reads or writes files (private): atomic writes,
+suffix checks, and the checks of metadata values read back."""
 
 from __future__ import annotations
 
@@ -7,7 +8,9 @@ import os
 import stat
 import tempfile
 
-from .errors import LqgDesignError
+import numpy as np
+
+from .errors import DataFileError, LqgDesignError
 
 
 def atomic_write(path, write) -> None:
@@ -42,3 +45,41 @@ def atomic_write(path, write) -> None:
         if isinstance(exc, OSError):
             raise LqgDesignError(f"cannot write path {path!r}: {exc}") from None
         raise
+
+
+def path_kind(path, suffixes) -> tuple[str, str]:
+    """``(path as str, its lower-case suffix)``, the suffix checked to be one of ``suffixes``."""
+    try:
+        path = os.fspath(path)
+    except TypeError:
+        raise LqgDesignError(f"path must be a str or os.PathLike, got {path!r}") from None
+    if isinstance(path, bytes):
+        path = os.fsdecode(path)
+    kind = os.path.splitext(path)[1].lower()
+    if kind not in suffixes:
+        raise LqgDesignError(
+            f"path {path!r} must end in one of {', '.join(suffixes)} (the suffix picks the format)")
+    return path, kind
+
+
+def file_real(path, key, value) -> float:
+    """A metadata value read from ``path`` that must be a finite number > 0."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) \
+            or not np.isfinite(value) or value <= 0:
+        raise DataFileError(f"path {path!r}: {key} must be a finite number > 0, got {value!r}")
+    return float(value)
+
+
+def file_int(path, key, value, minimum) -> int:
+    """A metadata value read from ``path`` that must be an integer >= ``minimum``."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise DataFileError(f"path {path!r}: {key} must be an integer >= {minimum}, "
+                            f"got {value!r}")
+    return value
+
+
+def file_str(path, key, value) -> str:
+    """A metadata value read from ``path`` that must be a string."""
+    if not isinstance(value, str):
+        raise DataFileError(f"path {path!r}: {key} must be a string, got {value!r}")
+    return value

@@ -34,7 +34,7 @@ import numpy as np
 from astropy.io import fits
 from astropy.utils.exceptions import AstropyWarning
 
-from .._files import atomic_write
+from .._files import atomic_write, file_int, file_real, file_str, path_kind
 from ..errors import DataFileError, LqgDesignError
 
 # read_fields and write_fields are the container's plumbing, not public
@@ -66,7 +66,7 @@ def write_fields(path, fields) -> None:
         Unknown suffix, or the file cannot be written (the message names ``path``);
         nothing is left at ``path`` in that case (an existing file is kept).
     """
-    path, kind = _path_kind(path)
+    path, kind = path_kind(path, SUFFIXES)
     y = fields["measurements"]
     tel = SimpleNamespace(**fields, n_steps=y.shape[0], n_modes=1 if y.ndim == 1 else y.shape[1])
     writer = _write_fits if kind == ".fits" else _write_npz
@@ -94,7 +94,7 @@ def read_fields(path) -> dict:
     LqgDesignError
         Unknown suffix.
     """
-    path, kind = _path_kind(path)
+    path, kind = path_kind(path, SUFFIXES)
     if not os.path.isfile(path):
         raise DataFileError(f"path {path!r}: no such file (or not a regular file)")
     fields = _read_fits(path) if kind == ".fits" else _read_npz(path)
@@ -108,22 +108,6 @@ def read_fields(path) -> dict:
         raise DataFileError(f"path {path!r}: data of shape {y.shape} disagree with the "
                             f"metadata n_steps={n_steps}, n_modes={n_modes}")
     return dict(fields, measurements=y, commands=u)
-
-
-# -- paths and atomic writing -------------------------------------------------------------
-
-def _path_kind(path) -> tuple[str, str]:
-    try:
-        path = os.fspath(path)
-    except TypeError:
-        raise LqgDesignError(f"path must be a str or os.PathLike, got {path!r}") from None
-    if isinstance(path, bytes):
-        path = os.fsdecode(path)
-    kind = os.path.splitext(path)[1].lower()
-    if kind not in SUFFIXES:
-        raise LqgDesignError(
-            f"path {path!r} must end in one of {', '.join(SUFFIXES)} (the suffix picks the format)")
-    return path, kind
 
 
 # -- FITS ---------------------------------------------------------------------------------
@@ -188,17 +172,17 @@ def _read_fits(path: str) -> dict:
     missing = [k for k in ("FS", "DELAY", "NSTEPS", "NMODES", "UNITS") if k not in hdr]
     if missing:
         raise DataFileError(f"path {path!r}: header lacks {', '.join(missing)}")
-    n_modes = _int(path, "NMODES", hdr["NMODES"], 1)
+    n_modes = file_int(path, "NMODES", hdr["NMODES"], 1)
     og_keys = [f"OGEST{i}" for i in range(1, n_modes + 1)]
     missing = [k for k in og_keys if k not in hdr]
     if missing:
         raise DataFileError(f"path {path!r}: header lacks {', '.join(missing[:5])}"
                             f"{' ...' if len(missing) > 5 else ''} (one OGESTi per mode)")
-    return dict(arrays, fs=_real(path, "FS", hdr["FS"]),
-                delay=_int(path, "DELAY", hdr["DELAY"], 1),
-                n_steps=_int(path, "NSTEPS", hdr["NSTEPS"], 1), n_modes=n_modes,
-                og_est=np.array([_real(path, k, hdr[k]) for k in og_keys]),
-                units=_str(path, "UNITS", hdr["UNITS"]))
+    return dict(arrays, fs=file_real(path, "FS", hdr["FS"]),
+                delay=file_int(path, "DELAY", hdr["DELAY"], 1),
+                n_steps=file_int(path, "NSTEPS", hdr["NSTEPS"], 1), n_modes=n_modes,
+                og_est=np.array([file_real(path, k, hdr[k]) for k in og_keys]),
+                units=file_str(path, "UNITS", hdr["UNITS"]))
 
 
 # -- NPZ ----------------------------------------------------------------------------------
@@ -245,15 +229,14 @@ def _read_npz(path: str) -> dict:
     if og.dtype.kind not in "biuf" or og.ndim != 1:
         raise DataFileError(f"path {path!r}: og_est must be a real 1-D array (one per mode), "
                             f"got dtype {og.dtype}, shape {og.shape}")
-    n_modes = _int(path, "n_modes", scalar("n_modes"), 1)
+    n_modes = file_int(path, "n_modes", scalar("n_modes"), 1)
     if og.size != n_modes:
         raise DataFileError(f"path {path!r}: og_est has {og.size} value(s), n_modes={n_modes}")
-    return dict(data, fs=_real(path, "fs", scalar("fs")),
-                delay=_int(path, "delay", scalar("delay"), 1), n_modes=n_modes,
-                og_est=np.array(og, dtype=np.float64), units=_str(path, "units", scalar("units")))
+    return dict(data, fs=file_real(path, "fs", scalar("fs")),
+                delay=file_int(path, "delay", scalar("delay"), 1), n_modes=n_modes,
+                og_est=np.array(og, dtype=np.float64),
+                units=file_str(path, "units", scalar("units")))
 
-
-# -- metadata checks ----------------------------------------------------------------------
 
 def _check_format(path, name, version, name_key, version_key) -> None:
     if name != FORMAT_NAME:
@@ -261,23 +244,3 @@ def _check_format(path, name, version, name_key, version_key) -> None:
     if isinstance(version, bool) or not isinstance(version, int) or version != FORMAT_VERSION:
         raise DataFileError(f"path {path!r}: {version_key} {version!r} is not supported "
                             f"(this lqgdesign reads version {FORMAT_VERSION})")
-
-
-def _real(path, key, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) \
-            or not np.isfinite(value) or value <= 0:
-        raise DataFileError(f"path {path!r}: {key} must be a finite number > 0, got {value!r}")
-    return float(value)
-
-
-def _int(path, key, value, minimum) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise DataFileError(f"path {path!r}: {key} must be an integer >= {minimum}, "
-                            f"got {value!r}")
-    return value
-
-
-def _str(path, key, value) -> str:
-    if not isinstance(value, str):
-        raise DataFileError(f"path {path!r}: {key} must be a string, got {value!r}")
-    return value
