@@ -8,6 +8,8 @@ The loop convention, units, code layout and API rules are stated once in
 and the main job :mod:`~lqgdesign.demo`.
 """
 
+import importlib.metadata
+
 from . import analysis, controllers, disturbances, identify, scenarios, telemetry, tune
 from ._simulate import SimulationResult, SplitSimulationResult, simulate, simulate_split
 from ._sweep import SweepError, sweep
@@ -29,7 +31,7 @@ from .riccati import RiccatiSolution
 from .telemetry import Telemetry
 from .tune import Design, best_integrator_gain, design
 
-__version__ = "0.1.0"
+__version__ = importlib.metadata.version("lqgdesign")
 
 __all__ = [
     "Actuator", "DataFileError", "Design", "DisturbanceModel", "InnovationForm",

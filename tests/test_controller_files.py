@@ -1,0 +1,200 @@
+"""Controller files: the RTC form and the design's provenance, round trips, astropy alone,
+refusal of bad files, atomic saves."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+
+import control
+import numpy as np
+import pytest
+from astropy.io import fits
+
+import lqgdesign as lq
+from lqgdesign.controllers import (
+    CONTROLLER_FORMAT,
+    from_rtc_form,
+    load,
+    save,
+    split_filter,
+    to_rtc_form,
+    with_split,
+)
+from lqgdesign.errors import DataFileError, LqgDesignError
+
+FS = 500.0
+LOOP = lq.Loop(FS, delay=2)
+SUFFIXES = [".fits", ".npz"]
+Z = np.exp(2j * np.pi * np.array([0.2, 3.0, 47.0, 210.0]) / FS)
+
+
+@pytest.fixture(scope="module")
+def design():
+    model = lq.DisturbanceModel.vibration(30.0, 0.01, 5.0, fs=FS)
+    rng = np.random.default_rng(0)
+    pol = model.simulate(8000, seed=rng)[:, 0] + rng.standard_normal(8000)
+    return lq.design(pol, fs=FS, delay=2, noise_var=1.0, orders=(2, 4), fine=False)
+
+
+def _same_response(a, b):
+    ha, hb = np.asarray(a(Z)), np.asarray(b(Z))
+    assert np.max(np.abs(ha - hb)) <= 1e-12 * np.max(np.abs(ha))
+
+
+@pytest.mark.parametrize("suffix", SUFFIXES)
+def test_round_trip_with_the_design(tmp_path, design, suffix):
+    tel = tmp_path / "pol.npz"
+    tel.write_bytes(b"telemetry bytes")
+    path = tmp_path / f"ctrl{suffix}"
+    save(design.controller, path, design=design, telemetry=tel)
+    back = load(path)
+    _same_response(design.controller, back.controller)
+    # bit-exact RTC matrices, and the header's provenance
+    for stored, written in zip(back.rtc, to_rtc_form(design.controller), strict=True):
+        assert stored.tobytes() == written.tobytes()
+    assert (back.fs, back.delay, back.n_modes, back.split) == (FS, 2, 1, False)
+    assert back.outputs == ("u[0]",)
+    h = back.header
+    assert h["ORDER1"] == design.order and h["FUDGE1"] == design.fudge
+    assert h["NOISE1"] == 1.0 and h["KIND1"] == "LQG" and h["METHOD"] == "subspace"
+    assert h["TELSHA"] == hashlib.sha256(b"telemetry bytes").hexdigest()
+    assert h["SWVER"] == lq.__version__ and "OGLO" not in h
+
+
+def test_fits_read_with_astropy_alone_gives_the_controller(tmp_path, design):
+    path = tmp_path / "ctrl.fits"
+    save(design.controller, path, design=design)
+    with fits.open(path, checksum=True) as hdul:
+        assert hdul[0].header["LQGFMT"] == CONTROLLER_FORMAT
+        fs = hdul[0].header["FS"]
+        A1, B1, C1 = (np.array(hdul[k].data) for k in ("A1", "B1", "C1"))
+    # s_k = A1 s_{k-1} + B1 y_k, u_k = C1 s_k, run by hand against the controller's response
+    y = np.random.default_rng(1).standard_normal(300)
+    s, u = np.zeros(A1.shape[0]), np.empty(300)
+    for k in range(300):
+        s = A1 @ s + B1[:, 0] * y[k]
+        u[k] = C1[0] @ s
+    want = control.forced_response(design.controller, U=y).outputs
+    np.testing.assert_allclose(u, np.ravel(want), atol=1e-10 * np.max(np.abs(want)))
+    _same_response(from_rtc_form(A1, B1, C1, fs=fs), design.controller)
+
+
+@pytest.mark.parametrize("suffix", SUFFIXES)
+def test_split_hybrid_and_robust_controllers(tmp_path, suffix):
+    integ = lq.integrator([0.4, 0.3], fs=FS, leak=[1.0, 0.99])
+    split = with_split(integ, split_filter(10.0, fs=FS))
+    path = tmp_path / f"split{suffix}"
+    save(split, path, delay=2)
+    back = load(path)
+    assert back.split and back.outputs == ("u_slow[0]", "u_fast[0]", "u_slow[1]", "u_fast[1]")
+    _same_response(split, back.controller)
+    # a hybrid design: per-mode kinds, gains and leaks
+    rng = np.random.default_rng(2)
+    pol = rng.standard_normal((4096, 2)) + np.cumsum(rng.standard_normal((4096, 2)), 0) * 0.05
+    hyb = lq.tune.design_hybrid(pol, fs=FS, lqg_modes=[1], noise_var=1.0, orders=(2,),
+                                fudges=(1.0,), fine=False, og_range=(0.5, 2.0))
+    save(hyb.controller, path, design=hyb)
+    h = load(path).header
+    assert (h["KIND1"], h["KIND2"]) == ("integrator", "LQG")
+    assert h["GAIN1"] == hyb.gains[0] and h["LEAK1"] == 0.99 and h["ORDER2"] == 2
+    assert (h["OGLO"], h["OGHI"]) == (0.5, 2.0)
+
+
+def test_bad_arguments(tmp_path, design):
+    with pytest.raises(LqgDesignError, match="delay must be given"):
+        save(design.controller, tmp_path / "c.fits")
+    with pytest.raises(LqgDesignError, match="match the design"):
+        save(design.controller, tmp_path / "c.fits", delay=3, design=design)
+    with pytest.raises(LqgDesignError, match="must end in"):
+        save(design.controller, tmp_path / "c.txt", design=design)
+    with pytest.raises(LqgDesignError, match="controller must be"):
+        save(np.eye(2), tmp_path / "c.fits", delay=2)
+    with pytest.raises(LqgDesignError, match="telemetry"):
+        save(design.controller, tmp_path / "c.fits", design=design,
+             telemetry=tmp_path / "missing.fits")
+    with pytest.raises(LqgDesignError, match="design is for 1 mode"):
+        save(lq.integrator([0.3, 0.3], fs=FS), tmp_path / "c.fits", design=design)
+    assert os.listdir(tmp_path) == []
+
+
+@pytest.mark.parametrize("suffix", SUFFIXES)
+def test_corrupt_truncated_and_foreign_files_refused(tmp_path, design, suffix):
+    path = tmp_path / f"ctrl{suffix}"
+    save(design.controller, path, design=design)
+    good = path.read_bytes()
+    if suffix == ".fits":
+        with fits.open(path) as hdul:
+            at = hdul["A1"].fileinfo()["datLoc"] + 3
+    else:
+        at = len(good) // 2
+    for bad in (good[: len(good) // 2], good[:100], b"not a file at all" * 50):
+        path.write_bytes(bad)
+        with pytest.raises(DataFileError, match="ctrl"):
+            load(path)
+    # one flipped byte in the data of the last matrix: the checksum (FITS) or the zip CRC
+    flipped = bytearray(good)
+    flipped[at] ^= 0x01
+    path.write_bytes(bytes(flipped))
+    with pytest.raises(DataFileError):
+        load(path)
+    with pytest.raises(DataFileError, match="no such file"):
+        load(tmp_path / f"missing{suffix}")
+    tel = lq.Telemetry(np.zeros((10, 1)), np.zeros((10, 1)), fs=FS, delay=2)
+    tel.save(path)
+    with pytest.raises(DataFileError):
+        load(path)
+
+
+def _rewrite_fits(path, change):
+    with fits.open(path) as hdul:
+        hdus = [h.copy() for h in hdul]
+    change(hdus)
+    fits.HDUList(hdus).writeto(path, overwrite=True, checksum=True)
+
+
+@pytest.mark.parametrize("change, match", [
+    (lambda h: h[0].header.__setitem__("NMODES", 2), "disagree"),
+    (lambda h: h[0].header.__setitem__("SPLIT", True), "disagree"),
+    (lambda h: h[0].header.__delitem__("DELAY"), "lacks DELAY"),
+    (lambda h: h[0].header.__setitem__("FS", -1.0), "FS"),
+    (lambda h: h[0].header.__setitem__("LQGVER", 99), "not supported"),
+    (lambda h: h[0].header.__setitem__("OUT1", "u[7]"), "labels"),
+    (lambda h: h.pop(2), "no B1"),
+    (lambda h: h[1].data.__setitem__((0, 0), np.nan), "NaN"),
+])
+def test_inconsistent_fits_refused(tmp_path, design, change, match):
+    path = tmp_path / "ctrl.fits"
+    save(design.controller, path, design=design)
+    _rewrite_fits(path, change)
+    with pytest.raises(DataFileError, match=match):
+        load(path)
+
+
+def test_inconsistent_npz_refused(tmp_path, design):
+    path = tmp_path / "ctrl.npz"
+    save(design.controller, path, design=design)
+    with np.load(path, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    for key, value, match in (("header", np.array("{not json"), "JSON"),
+                              ("header", np.array("[1, 2]"), "JSON object"),
+                              ("B1", np.zeros((3, 3)), "disagree"),
+                              ("A1", np.array(["a"]), "real 2-D")):
+        np.savez(path, **(arrays | {key: value}))
+        with pytest.raises(DataFileError, match=match):
+            load(path)
+    np.savez(path, **{k: v for k, v in arrays.items() if k != "C1"})
+    with pytest.raises(DataFileError, match="lacks C1"):
+        load(path)
+
+
+def test_interrupted_save_leaves_no_file(tmp_path, design, monkeypatch):
+    from lqgdesign.controllers import _files
+
+    def interrupt(*args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(_files, "_write_fits", interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        save(design.controller, tmp_path / "ctrl.fits", design=design)
+    assert os.listdir(tmp_path) == []
