@@ -7,9 +7,16 @@ pseudo-open-loop disturbance, ``.psd()`` estimates its Welch PSD as a
 ``.fits`` or ``.npz`` files.
 """
 
-from ._container import Telemetry, load_telemetry, save_telemetry
+from ._container import (
+    PLAIN_SUFFIXES,
+    Telemetry,
+    load_plain_telemetry,
+    load_telemetry,
+    save_telemetry,
+)
 from ._io import FORMAT_NAME, FORMAT_VERSION, SUFFIXES
 from ._spectra import DEFAULT_RESOLUTION, default_nperseg, welch_psd
 
-__all__ = ["DEFAULT_RESOLUTION", "FORMAT_NAME", "FORMAT_VERSION", "SUFFIXES", "Telemetry",
-           "default_nperseg", "load_telemetry", "save_telemetry", "welch_psd"]
+__all__ = ["DEFAULT_RESOLUTION", "FORMAT_NAME", "FORMAT_VERSION", "PLAIN_SUFFIXES", "SUFFIXES",
+           "Telemetry", "default_nperseg", "load_plain_telemetry", "load_telemetry",
+           "save_telemetry", "welch_psd"]

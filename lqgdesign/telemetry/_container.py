@@ -19,11 +19,13 @@ which is ``d_{k-delay+1} + w_k / og`` when ``og_est == og``.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
 
 from .. import _validate as v
+from .._files import path_kind
 from .._simulate import SimulationResult
 from ..errors import DataFileError, LqgDesignError
 from ..loop import Loop, require_loop
@@ -31,7 +33,8 @@ from ..models import Psd
 from ._io import read_fields, write_fields
 from ._spectra import welch_psd
 
-__all__ = ["Telemetry", "load_telemetry", "save_telemetry"]
+__all__ = ["PLAIN_SUFFIXES", "Telemetry", "load_plain_telemetry", "load_telemetry",
+           "save_telemetry"]
 
 _SIGNALS = ("pol", "measurements", "commands")
 
@@ -284,3 +287,61 @@ def load_telemetry(path) -> Telemetry:
         return Telemetry(**fields)
     except LqgDesignError as exc:
         raise DataFileError(f"path {path!r}: {exc}") from None
+
+
+#: suffixes of the plain arrays :func:`load_plain_telemetry` reads
+PLAIN_SUFFIXES = (".npy", ".csv")
+
+
+def load_plain_telemetry(path, *, fs, delay, og_est=1.0, units: str = "mas") -> Telemetry:
+    """Telemetry from a plain array file: measurements and commands side by side.
+
+    The file holds a 2-D array of ``n_steps`` rows and ``2 n_modes`` columns: the
+    measurements ``y_k`` of every mode, then the commands ``u_k`` in the same mode order.
+    ``.npy`` is read with ``allow_pickle=False``; ``.csv`` is comma-separated numbers,
+    lines starting with ``#`` ignored.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A ``.npy`` or ``.csv`` file.
+    fs : float
+        Frame rate in Hz (> 0).
+    delay : int
+        Loop delay in frames (>= 1).
+    og_est : float or sequence of float
+        The optical gain the POL reconstruction divides by (> 0).
+    units : str
+        Units of the samples.
+
+    Raises
+    ------
+    DataFileError
+        A missing or unreadable file, or an array that is not 2-D with an even number
+        of columns, or holds non-finite samples.
+    LqgDesignError
+        Unknown suffix, or bad ``fs``, ``delay``, ``og_est`` or ``units``.
+    """
+    path, kind = path_kind(path, PLAIN_SUFFIXES)
+    if not os.path.isfile(path):
+        raise DataFileError(f"path {path!r}: no such file (or not a regular file)")
+    try:
+        data = (np.load(path, allow_pickle=False) if kind == ".npy"
+                else np.loadtxt(path, delimiter=",", comments="#", ndmin=2))
+    except Exception as exc:  # noqa: BLE001 - anything numpy cannot read is a bad file
+        raise DataFileError(f"path {path!r} is not a readable {kind} array: "
+                            f"{type(exc).__name__}: {exc}") from None
+    data = np.asarray(data)
+    if data.dtype.kind not in "biuf" or data.ndim != 2 or data.shape[1] % 2 or \
+            data.shape[1] == 0:
+        raise DataFileError(f"path {path!r} must hold a real 2-D array with 2 n_modes columns "
+                            f"(measurements, then commands), got dtype {data.dtype}, shape "
+                            f"{data.shape}")
+    m = data.shape[1] // 2
+    try:
+        return Telemetry(data[:, :m], data[:, m:], fs=fs, delay=delay, og_est=og_est,
+                         units=units)
+    except LqgDesignError as exc:
+        if not np.all(np.isfinite(data)) or data.shape[0] <= delay:
+            raise DataFileError(f"path {path!r}: {exc}") from None
+        raise
