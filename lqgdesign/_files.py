@@ -4,6 +4,7 @@ suffix checks, and the checks of metadata values read back."""
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 import stat
 import tempfile
@@ -83,3 +84,16 @@ def file_str(path, key, value) -> str:
     if not isinstance(value, str):
         raise DataFileError(f"path {path!r}: {key} must be a string, got {value!r}")
     return value
+
+
+def file_sha256(path) -> str:
+    """The SHA-256 of a file's bytes, in hexadecimal (:class:`LqgDesignError` if unreadable)."""
+    digest = hashlib.sha256()
+    try:
+        with open(path, "rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                digest.update(block)
+    except (OSError, TypeError) as exc:
+        raise LqgDesignError(f"telemetry {path!r} cannot be read for its SHA-256: {exc}") \
+            from None
+    return digest.hexdigest()

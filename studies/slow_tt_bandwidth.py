@@ -1,6 +1,6 @@
 """Slow tip-tilt mirror bandwidth from a simulated sine test, against the truth.
 
-Usage: ``python studies/slow_tt_bandwidth.py [--output DIR] [--bandwidth HZ]``. A
+Usage: ``python studies/slow_tt_bandwidth.py [--output DIR] [--bandwidth HZ] [--quick]``. A
 first-order slow mirror (default 10 Hz, the seed's bench finding) is sine-tested at 15
 frequencies from 0.5 to 60 Hz (500 Hz camera, amplitude 10 mas, 20 periods each) with 2 %
 centroid noise, a slow drift of 10 % of the amplitude, 1 % outliers and a fifth of the
@@ -10,6 +10,7 @@ atm+windshake+vibrations case (tip), the compensated split using the fitted mode
 residual and each mirror's stroke, with and without the split. Writes
 ``slow_tt_bandwidth.csv`` (frequency, diameter, gain, its standard error, true gain,
 reason), ``slow_tt_split.csv`` and ``slow_tt_bandwidth.png`` to DIR (default: here).
+``--quick``: a shorter MICADO run and a small search (the sine test is unchanged).
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--output", default=".", help="folder for the CSV files and the PNG")
     parser.add_argument("--bandwidth", type=float, default=10.0, help="true bandwidth, Hz")
+    parser.add_argument("--quick", action="store_true", help="short MICADO run, small search")
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore")
     truth = lq.Actuator(args.bandwidth)
@@ -55,7 +57,7 @@ def main(argv=None) -> int:
     save_csv(zip(FREQS, st.diameter, st.gain, st.gain_std, true_gain, st.reason, strict=True),
              os.path.join(args.output, "slow_tt_bandwidth.csv"),
              header=["freq_hz", "diameter_mas", "gain", "gain_std", "true_gain", "reason"])
-    rows = micado_split_rows(truth, (10.0,), model=first)
+    rows = micado_split_rows(truth, (10.0,), model=first, quick=args.quick)
     print(f"MICADO atm+windshake+vibrations, tip, slow mirror {truth.bandwidth:g} Hz "
           f"(compensation model: the fitted {first.bandwidth:.2f} Hz), ideal fast mirror:")
     print_rows(rows)

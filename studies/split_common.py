@@ -14,7 +14,7 @@ HEADER = ["controller", "residual_rms_mas", "slow_rms_mas", "slow_peak_mas", "fa
           "fast_peak_mas"]
 
 
-def micado_split_rows(slow, cutoffs, *, model=None, seed=0):
+def micado_split_rows(slow, cutoffs, *, model=None, seed=0, quick=False):
     """Rows of :data:`HEADER`: the unsplit LQG, then the plain and compensated split at each
     cut-off (Hz). ``slow`` is the true slow mirror, ``model`` the one the compensated split
     assumes (default ``slow``: an exact model).
@@ -22,14 +22,17 @@ def micado_split_rows(slow, cutoffs, *, model=None, seed=0):
     The LQG is ``design()``'s from 30 s of POL of an integrator loop; rms values are exact
     (on the scenario's PSD), peaks from 60 s of simulation after a 2 s warm-up. The fast
     mirror is ideal; ``slow`` is the slow one. Unsplit, the fast mirror does everything.
+    ``quick``: 10 s of POL, 20 s of simulation and a small search (for the test suite).
     """
-    sc = lq.scenarios.micado("atm+windshake+vibrations", duration=90.0, seed=seed)
+    pol_s, sim_s = (10.0, 20.0) if quick else (30.0, 60.0)
+    sc = lq.scenarios.micado("atm+windshake+vibrations", duration=pol_s + sim_s, seed=seed)
     loop, fs, nv = sc.loop, sc.fs, float(sc.noise_var[0])
     d = sc.d[:, 0]
-    n_pol = int(30 * fs)
+    n_pol = int(pol_s * fs)
+    options = {"orders": (8, 16), "fudges": (1.0, 10.0)} if quick else {}
     first = lq.simulate(lq.integrator(0.3, fs=fs), d[:n_pol], loop, nv, seed=seed + 1)
     des = lq.design(lq.Telemetry.from_simulation(first, loop).pol(), fs=fs, delay=loop.delay,
-                    fine=False)
+                    fine=False, **options)
     ctrl, psd, ideal = des.controller, sc.total_psd().mode(0), lq.Actuator.ideal()
     rest, warm = d[n_pol:], int(2 * fs)
     one = lq.simulate(ctrl, rest, loop, nv, seed=seed + 2)

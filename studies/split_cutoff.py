@@ -1,7 +1,8 @@
 """The seed's split cut-off figure: residual on sinusoidal tip-tilt, integrator with and
 without the M4/M5 split.
 
-Usage: ``python studies/split_cutoff.py [--output DIR]``. The slow mirror is first order at
+Usage: ``python studies/split_cutoff.py [--output DIR] [--quick]``. The slow mirror is first
+order at
 10 Hz; the compensated split uses the model that a simulated sine test of it finds (as in
 ``slow_tt_bandwidth.py``); the fast mirror is ideal. For sinusoidal tip-tilt of 1 mas
 amplitude at 0.5 to 60 Hz (500 Hz loop, delay 2, no noise), the residual rms of the
@@ -9,7 +10,8 @@ integrator (gain 0.5) without split, with the plain split at 10 and 30 Hz cut-of
 the compensated split at both: simulated over 20 s (the last 10 s), and checked against the
 exact steady state ``|E(f)| / sqrt(2)``. Then the LQG with the split at 10 and 30 Hz on the
 MICADO atm+windshake+vibrations case: residual and stroke rms and peak per mirror. Writes
-``split_cutoff.csv``, ``split_cutoff_micado.csv`` and ``split_cutoff.png``.
+``split_cutoff.csv``, ``split_cutoff_micado.csv`` and ``split_cutoff.png``. ``--quick``: a
+shorter MICADO run and a small search (the sinusoid runs are unchanged).
 """
 
 from __future__ import annotations
@@ -99,6 +101,7 @@ def figure(rows, slow, model) -> Figure:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--output", default=".", help="folder for the CSV files and the PNG")
+    parser.add_argument("--quick", action="store_true", help="short MICADO run, small search")
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore")
     slow, model = lq.Actuator(10.0), sine_test_mirror()
@@ -117,7 +120,7 @@ def main(argv=None) -> int:
     save_csv(rows, os.path.join(args.output, "split_cutoff.csv"),
                        header=["loop", "freq_hz", "residual_rms_sim", "residual_rms_exact",
                                "stable"])
-    micado = micado_split_rows(slow, CUTOFFS, model=model)
+    micado = micado_split_rows(slow, CUTOFFS, model=model, quick=args.quick)
     print("MICADO atm+windshake+vibrations, tip, LQG, ideal fast mirror:")
     print_rows(micado)
     save_csv(micado, os.path.join(args.output, "split_cutoff_micado.csv"),

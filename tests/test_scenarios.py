@@ -121,10 +121,10 @@ def test_psd_figure_and_study(full, tmp_path):
         "micado_psd", Path(__file__).parents[1] / "studies" / "micado_psd.py")
     study = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(study)
-    out = tmp_path / "psd.png"
-    assert study.main([str(out)]) == 0
+    out = tmp_path / "micado_psd.png"
+    assert study.main(["--output", str(tmp_path)]) == 0
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert [p.name for p in tmp_path.iterdir()] == ["psd.png"]     # no temporary left
+    assert [p.name for p in tmp_path.iterdir()] == ["micado_psd.png"]  # no temporary left
 
 
 def test_high_orders_with_astigmatism_vibrations():

@@ -21,7 +21,6 @@ primary header's keys and values as JSON (no object arrays: read with
 
 from __future__ import annotations
 
-import hashlib
 import importlib.metadata
 import json
 import os
@@ -34,7 +33,7 @@ import numpy as np
 from astropy.io import fits
 from astropy.utils.exceptions import AstropyWarning
 
-from .._files import atomic_write, file_int, file_real, path_kind
+from .._files import atomic_write, file_int, file_real, file_sha256, path_kind
 from ..errors import DataFileError, LqgDesignError
 from ._base import controller_matrices
 from ._rtc import from_rtc_form, to_rtc_form
@@ -120,7 +119,7 @@ def save(controller, path, *, delay=None, design=None, telemetry=None) -> None:
         header[f"OUT{i}"] = label
     header["SWVER"] = importlib.metadata.version("lqgdesign")
     if telemetry is not None:
-        header["TELSHA"] = _sha256(telemetry)
+        header["TELSHA"] = file_sha256(telemetry)
     if design is not None:
         header |= _design_header(design, m)
     writer = _write_fits if kind == ".fits" else _write_npz
@@ -149,12 +148,7 @@ def load(path) -> ControllerFile:
     if not os.path.isfile(path):
         raise DataFileError(f"path {path!r}: no such file (or not a regular file)")
     header, mats = _read_fits(path) if kind == ".fits" else _read_npz(path)
-    if header.get("LQGFMT") != CONTROLLER_FORMAT:
-        raise DataFileError(f"path {path!r}: LQGFMT must be {CONTROLLER_FORMAT!r}, got "
-                            f"{header.get('LQGFMT')!r}")
-    if header.get("LQGVER") != CONTROLLER_FORMAT_VERSION:
-        raise DataFileError(f"path {path!r}: LQGVER {header.get('LQGVER')!r} is not supported "
-                            f"(this lqgdesign reads version {CONTROLLER_FORMAT_VERSION})")
+    _check_format(path, header)
     missing = [k for k in ("FS", "DELAY", "NMODES", "NSTATES", "SPLIT") if k not in header]
     if missing:
         raise DataFileError(f"path {path!r}: header lacks {', '.join(missing)}")
@@ -185,6 +179,15 @@ def load(path) -> ControllerFile:
                           MappingProxyType(header))
 
 
+def _check_format(path, header) -> None:
+    if header.get("LQGFMT") != CONTROLLER_FORMAT:
+        raise DataFileError(f"path {path!r}: LQGFMT must be {CONTROLLER_FORMAT!r}, got "
+                            f"{header.get('LQGFMT')!r}")
+    if header.get("LQGVER") != CONTROLLER_FORMAT_VERSION:
+        raise DataFileError(f"path {path!r}: LQGVER {header.get('LQGVER')!r} is not supported "
+                            f"(this lqgdesign reads version {CONTROLLER_FORMAT_VERSION})")
+
+
 def _labels(m, split) -> tuple:
     return tuple(f"u_{kind}[{i}]" for i in range(m) for kind in ("slow", "fast")) if split \
         else tuple(f"u[{i}]" for i in range(m))
@@ -202,18 +205,6 @@ def _delay(delay, design) -> int:
     if loop is not None and loop.delay != delay:
         raise LqgDesignError(f"delay ({delay}) must match the design's ({loop.delay})")
     return int(delay)
-
-
-def _sha256(path) -> str:
-    digest = hashlib.sha256()
-    try:
-        with open(path, "rb") as f:
-            for block in iter(lambda: f.read(1 << 20), b""):
-                digest.update(block)
-    except (OSError, TypeError) as exc:
-        raise LqgDesignError(f"telemetry {path!r} cannot be read for its SHA-256: {exc}") \
-            from None
-    return digest.hexdigest()
 
 
 def _design_header(design, m) -> dict:
@@ -283,6 +274,7 @@ def _read_fits(path):
                 header = {k: v for k, v in hdul[0].header.items()
                           if k not in ("SIMPLE", "BITPIX", "NAXIS", "EXTEND", "COMMENT",
                                        "CHECKSUM", "DATASUM", "")}
+                _check_format(path, header)
                 names = [h.name for h in hdul]
                 mats = []
                 for name in _MATRICES:

@@ -14,16 +14,22 @@ settle on for that record. The blocks are put together by
 
 from __future__ import annotations
 
+import dataclasses
+import multiprocessing
+import os
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import control
 import numpy as np
 from scipy.optimize import minimize_scalar
+from threadpoolctl import threadpool_limits
 
 from .. import _validate as v
 from ..analysis import replay_variance
-from ..controllers import hybrid, integrator
+from ..controllers import controller_matrices, hybrid, integrator
+from ..controllers._base import as_statespace
 from ..errors import LqgDesignError
 from ..identify import noise_variance
 from ..loop import Loop
@@ -82,7 +88,8 @@ class HybridDesign:
 
 def design_hybrid(pol, *, fs=None, delay=None, lqg_modes=(0, 1), leak=HYBRID_LEAK,
                   noise_var=None, orders=None, fudges=None, method: str = "subspace",
-                  fine: bool = True, og_range=None, progress=None) -> HybridDesign:
+                  fine: bool = True, og_range=None, progress=None,
+                  jobs: int = 1) -> HybridDesign:
     """LQG on ``lqg_modes`` and tuned leaky integrators on the other modes, from POL data.
 
     The LQG modes are designed one by one by :func:`design` (with ``orders``, ``fudges``,
@@ -121,6 +128,11 @@ def design_hybrid(pol, *, fs=None, delay=None, lqg_modes=(0, 1), leak=HYBRID_LEA
         integrator gains stable up to og = ``hi``.
     progress : None, bool or callable
         True prints progress lines; a callable receives each message string.
+    jobs : int
+        Processes designing the LQG modes at once (>= 1, at most the number of LQG modes
+        and of CPUs). With more than one, each runs one BLAS thread and the per-candidate
+        progress messages are left out (one message per finished mode remains); the
+        designs are the same up to rounding of the BLAS.
 
     Returns
     -------
@@ -152,13 +164,24 @@ def design_hybrid(pol, *, fs=None, delay=None, lqg_modes=(0, 1), leak=HYBRID_LEA
         nv = v.per_mode("noise_var", noise_var, m)
     loop = Loop(fs, delay)
 
+    jobs = min(v.integer("jobs", jobs, minimum=1), max(len(lqg_set), 1), os.cpu_count() or 1)
+    tasks = [(data[:, i], {"fs": fs, "delay": delay, "noise_var": nv[i], "orders": orders,
+                           "fudges": fudges, "method": method, "fine": fine, "og_range": rng})
+             for i in lqg_set]
     designs: list[Design] = []
-    for i in lqg_set:
-        des = design(data[:, i], fs=fs, delay=delay, noise_var=nv[i], orders=orders,
-                     fudges=fudges, method=method, fine=fine, og_range=rng,
-                     progress=lambda msg, i=i: say(f"mode {i}: {msg}"))
-        designs.append(des)
-        say(f"mode {i}: LQG order {des.order}, fudge {des.fudge:.3g}")
+    if jobs > 1:
+        # spawn: a fresh interpreter per worker (forking a process holding BLAS threads can
+        # deadlock); one BLAS thread each, so the workers do not fight over the cores
+        with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+            for i, (des, mats) in zip(lqg_set, pool.map(_design_one, tasks), strict=True):
+                des = dataclasses.replace(des, controller=as_statespace(*mats, fs, name="lqg"))
+                designs.append(des)
+                say(f"mode {i}: LQG order {des.order}, fudge {des.fudge:.3g}")
+    else:
+        for i, (pol_i, options) in zip(lqg_set, tasks, strict=True):
+            des = design(pol_i, **options, progress=lambda msg, i=i: say(f"mode {i}: {msg}"))
+            designs.append(des)
+            say(f"mode {i}: LQG order {des.order}, fudge {des.fudge:.3g}")
     gains, predicted = np.empty(len(rest)), np.empty(m)
     g_max = largest_stable_gain(loop.with_og(1.0 if rng is None else rng[1]), leak=lk)
     warm = delay + 100
@@ -177,6 +200,15 @@ def design_hybrid(pol, *, fs=None, delay=None, lqg_modes=(0, 1), leak=HYBRID_LEA
         arr.setflags(write=False)
     return HybridDesign(controller, lqg_set, rest, tuple(designs), gains, lk, nv, predicted,
                         loop, time.perf_counter() - t_start)
+
+
+def _design_one(task):
+    """One LQG mode's design() in a worker process, on one BLAS thread: the Design without
+    its controller (a control.StateSpace does not pickle) and the controller's matrices."""
+    pol, options = task
+    with threadpool_limits(limits=1):
+        des = design(pol, **options)
+    return dataclasses.replace(des, controller=None), controller_matrices(des.controller)
 
 
 def _lqg_modes(lqg_modes, m) -> tuple:
