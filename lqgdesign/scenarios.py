@@ -81,11 +81,12 @@ class Scenario:
     components : mapping of str to (n_steps, n_modes) array
         Component name -> its series, the parts summed in ``d``.
     psds : mapping of str to Psd
-        Component name -> the exact PSD (``unit``^2/Hz, on [0, fs/2]) of its series.
+        Component name -> the exact PSD (in ``unit`` squared per Hz, on [0, fs/2]) of its
+        series.
     loop : Loop
         Loop rate and delay (500 Hz, 2 frames for :func:`micado`).
     noise_var : (n_modes,) array
-        WFS noise variance per mode per frame at ``magnitude``, ``unit``^2.
+        WFS noise variance per mode per frame at ``magnitude``, in ``unit`` squared.
     magnitude : float
         Guide-star magnitude in the sensing band.
     fs : float

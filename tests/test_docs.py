@@ -5,6 +5,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import pytest
+
 EXAMPLE = Path(__file__).resolve().parents[1] / "docs" / "example.md"
 
 
@@ -31,3 +33,13 @@ def test_readme_script_runs(capsys):
     # model reaches the bound (relative 1e-9, as tests/test_lqg.py checks in general)
     var, bound = (float(x) for x in re.findall(r"\[([\d.e+-]+)\]", printed))
     assert abs(var / bound - 1) < 1e-9
+
+
+@pytest.mark.parametrize("name", ["telemetry_to_controller", "optical_gains", "split"])
+def test_tutorial_runs(name, tmp_path, monkeypatch, capsys):
+    # the tutorial's code blocks, in order, in a fresh folder (they write files)
+    path = EXAMPLE.parent / "tutorials" / f"{name}.md"
+    code = "\n".join(re.findall(r"```python\n(.*?)```", path.read_text(), flags=re.S))
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code, str(path), "exec"), {})
+    assert capsys.readouterr().out.strip()

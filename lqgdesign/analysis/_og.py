@@ -192,7 +192,7 @@ def og_crb(controller, disturbance, loop: Loop, noise_var, probe: SineProbe, *,
     ``v`` is unknown (L. Ljung, *System Identification*, 2nd ed., 1999, sec. 13.4, for
     closed-loop identification with an independently parametrised noise model). For a
     sine of amplitude ``a`` at ``f0`` over ``M`` frames the Fisher information is
-    ``M a^2 / (2 |1 + L(f0)|^2 Phi_v(f0))``, hence
+    ``M a^2 / (2 |1 + L(f0)|^2 Phi_v(f0))``, hence::
 
         std(og^) >= |1 + L(f0)| sqrt(2 Phi_v(f0) / M) / a,
 

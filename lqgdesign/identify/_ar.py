@@ -182,7 +182,9 @@ def _fb_ls(x, p, r):
 
 
 def stabilize_roots(coeffs, *, max_radius: float = MAX_RADIUS) -> tuple[np.ndarray, int]:
-    """AR coefficients with every root of ``z^p - a_1 z^{p-1} - .. - a_p`` inside ``max_radius``.
+    """AR coefficients whose characteristic polynomial has every root within ``max_radius``.
+
+    The polynomial is ``z^p - a_1 z^{p-1} - .. - a_p``.
 
     A root ``z`` with ``|z| > 1`` is reflected to ``1 / conj(z)``: the factor
     ``|1 - z e^{-jw}|^2 = |z|^2 |1 - e^{-jw} / conj(z)|^2`` changes by a constant only,

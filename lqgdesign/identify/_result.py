@@ -11,7 +11,8 @@ __all__ = ["IdentificationResult"]
 
 @dataclass(frozen=True, eq=False)
 class IdentificationResult:
-    """Base of the identification results: ``.model`` and, in subclasses, the diagnostics.
+    """Base of the identification results: the ``model`` attribute and, in subclasses, the
+    diagnostics.
 
     Every identification function of :mod:`lqgdesign.identify` (``ar``,
     ``subspace``, ``refine``, ``remove_noise``, ``select_order``) returns one,
