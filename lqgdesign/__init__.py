@@ -8,11 +8,10 @@ The loop convention, units, code layout and API rules are stated once in
 and the main job :mod:`~lqgdesign.demo`.
 """
 
-import importlib.metadata
-
 from . import analysis, controllers, disturbances, identify, scenarios, telemetry, tune
 from ._simulate import SimulationResult, SplitSimulationResult, simulate, simulate_split
 from ._sweep import SweepError, sweep
+from ._version import VERSION
 from .actuator import Actuator
 from .analysis import Margins, closed_loop, margins, minimum_variance, residual_variance
 from .controllers import (
@@ -31,7 +30,7 @@ from .riccati import RiccatiSolution
 from .telemetry import Telemetry
 from .tune import Design, best_integrator_gain, design
 
-__version__ = importlib.metadata.version("lqgdesign")
+__version__ = VERSION
 
 __all__ = [
     "Actuator", "DataFileError", "Design", "DisturbanceModel", "InnovationForm",

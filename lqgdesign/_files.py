@@ -94,6 +94,5 @@ def file_sha256(path) -> str:
             for block in iter(lambda: f.read(1 << 20), b""):
                 digest.update(block)
     except (OSError, TypeError) as exc:
-        raise LqgDesignError(f"telemetry {path!r} cannot be read for its SHA-256: {exc}") \
-            from None
+        raise LqgDesignError(f"path {path!r} cannot be read for its SHA-256: {exc}") from None
     return digest.hexdigest()

@@ -58,8 +58,10 @@ def main(argv=None) -> int:
         The arguments (default: ``sys.argv[1:]``).
     """
     parser = _parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
     try:
         args = parser.parse_args(argv)
+        args.argv = argv
     except _ArgumentError as exc:
         print(f"lqgdesign: error: {exc}", file=sys.stderr)
         return 2
@@ -180,11 +182,12 @@ def _design(args) -> int:
     ctrl = hyb.controller
     if args.split is not None:
         ctrl = controllers.with_split(ctrl, controllers.split_filter(args.split, fs=tel.fs))
+    # the report first: a failure there leaves neither file
+    page = None if not args.report else report.controller_report(
+        ctrl, loop=hyb.loop, telemetry=tel, design=hyb, og_range=og_range,
+        source=_source(args.telemetry), command=_command(args.argv))
     controllers.save(ctrl, args.output, design=hyb, telemetry=args.telemetry)
-    if args.report:
-        page = report.controller_report(ctrl, loop=hyb.loop, telemetry=tel, design=hyb,
-                                        og_range=og_range, source=_source(args.telemetry),
-                                        command=_command())
+    if page is not None:
         report.save_report(page, args.report)
     if not args.quiet:
         print(_design_summary(hyb, args, time.perf_counter() - t0))
@@ -210,20 +213,21 @@ def _analyze(args) -> int:
         lines.append(f"{i:4d} {kinds[i]:>10} {mg.gain_margin_lower:7.3g} "
                      f"{mg.gain_margin_upper:7.3g} {mg.phase_margin_deg:7.1f} "
                      f"{mg.delay_margin_frames:8.2f}")
-    tel = None
+    tel, nv = None, None
     if args.telemetry:
-        tel = _read_telemetry(args.telemetry, args.fs or cf.fs, args.delay or cf.delay)
+        tel = _read_telemetry(args.telemetry, args.fs, args.delay, plain=(cf.fs, cf.delay))
         if tel.n_modes != cf.n_modes or abs(tel.fs - cf.fs) > 1e-9 * cf.fs \
                 or tel.delay != cf.delay:
             raise LqgDesignError(
                 f"telemetry ({tel.n_modes} modes, {tel.fs:g} Hz, delay {tel.delay}) must match "
                 f"the controller ({cf.n_modes} modes, {cf.fs:g} Hz, delay {cf.delay})")
-        lines += _telemetry_lines(total, tel, loop, og_range, cf.header)
+        nv = _noise_var(tel, cf.header)
+        lines += _telemetry_lines(total, tel, loop, og_range, nv)
     if args.report:
-        page = report.controller_report(cf.controller, loop=loop, telemetry=tel,
+        page = report.controller_report(cf.controller, loop=loop, telemetry=tel, noise_var=nv,
                                         og_range=og_range,
                                         source=_source(args.telemetry) if tel else None,
-                                        command=_command(),
+                                        command=_command(args.argv),
                                         title=f"lqgdesign analysis of {Path(args.controller).name}")
         report.save_report(page, args.report)
         lines.append(f"report written to {args.report}")
@@ -239,6 +243,8 @@ def _simulate(args) -> int:
     from .telemetry import Telemetry
 
     _check_output(args.output, (".fits", ".npz"), "-o/--output")
+    if args.seed < 0:
+        raise LqgDesignError(f"--seed must be an integer >= 0, got {args.seed}")
     kind, _, case = args.scenario.partition(":")
     if kind != "micado" or case not in scenarios.MICADO_CASES:
         raise LqgDesignError(f"--scenario must be micado:CASE with CASE one of "
@@ -252,6 +258,8 @@ def _simulate(args) -> int:
     if args.controller.startswith("integrator:"):
         parts = args.controller.split(":")[1:]
         try:
+            if len(parts) > 2:
+                raise ValueError
             gain, leak = float(parts[0]), float(parts[1]) if len(parts) > 1 else 1.0
         except (ValueError, IndexError):
             raise LqgDesignError(f"controller {args.controller!r} must be a file or "
@@ -259,7 +267,7 @@ def _simulate(args) -> int:
         ctrl, split = controllers.integrator(gain, fs=sc.fs, leak=leak, n_modes=2), False
     else:
         cf = controllers.load(args.controller)
-        if cf.n_modes != 2 or cf.fs != sc.fs or cf.delay != sc.loop.delay:
+        if cf.n_modes != 2 or abs(cf.fs - sc.fs) > 1e-9 * sc.fs or cf.delay != sc.loop.delay:
             raise LqgDesignError(
                 f"the controller ({cf.n_modes} modes, {cf.fs:g} Hz, delay {cf.delay}) must "
                 f"match the scenario (tip and tilt, {sc.fs:g} Hz, delay {sc.loop.delay})")
@@ -330,10 +338,13 @@ class _Progress:
             self.bar.update(1)
 
 
-def _read_telemetry(path, fs, delay):
+def _read_telemetry(path, fs, delay, *, plain=(None, None)):
+    """The telemetry file; ``plain`` gives the rate and delay of a plain array when the
+    options do not (analyze takes the controller's)."""
     from .telemetry import PLAIN_SUFFIXES, Telemetry, load_plain_telemetry
 
     if Path(path).suffix.lower() in PLAIN_SUFFIXES:
+        fs, delay = (plain[0] if fs is None else fs), (plain[1] if delay is None else delay)
         if fs is None or delay is None:
             raise LqgDesignError(f"telemetry {path!r}: {_PLAIN_HELP}")
         return load_plain_telemetry(path, fs=fs, delay=delay)
@@ -368,13 +379,13 @@ def _source(path) -> str:
     return f"{path} (SHA-256 {file_sha256(path)})"
 
 
-def _command() -> str:
-    return "lqgdesign " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+def _command(argv) -> str:
+    return "lqgdesign " + " ".join(shlex.quote(a) for a in argv)
 
 
 def _studies_folder() -> Path:
     folder = Path(__file__).resolve().parents[1] / "studies"
-    if not folder.is_dir():
+    if not (folder / "magnitude_sweep.py").is_file():
         raise LqgDesignError(f"no studies folder at {folder}: the studies ship with the source "
                              "tree (install it with pip install -e)")
     return folder
@@ -396,24 +407,30 @@ def _design_summary(hyb, args, seconds) -> str:
                      f"{hyb.noise_var[i]:10.4g} {np.sqrt(hyb.predicted_variance[i]):13.4g}")
     if args.split is not None:
         lines.append(f"split at {args.split:g} Hz: outputs u_slow, u_fast per mode")
-    if hyb.designs and hyb.designs[0].og_range is not None:
-        lines.append(f"robust over og in {hyb.designs[0].og_range}")
+    if hyb.og_range is not None:
+        lines.append(f"robust over og in {hyb.og_range}")
     return "\n".join(lines)
 
 
-def _telemetry_lines(total, tel, loop, og_range, header):
-    from . import analysis
+def _noise_var(tel, header):
+    """The noise variance the controller file records (its design's), else estimated."""
     from .identify import noise_variance
-    from .models import Psd
 
-    pol = tel.pol() - tel.pol().mean(axis=0)
     m = tel.n_modes
     nv = np.array([header.get(f"NOISE{i + 1}", np.nan) for i in range(m)], dtype=float)
-    if not np.all(np.isfinite(nv)):
-        nv = np.asarray(noise_variance(pol, fs=tel.fs), dtype=float).reshape(m)
-    psd = tel.psd()
-    vals = psd.values - 2 * nv / tel.fs
-    psd_d = Psd(psd.freqs, np.maximum(vals, 1e-6 * vals.max(axis=0)), tel.fs)
+    if np.all(np.isfinite(nv) & (nv > 0)):
+        return nv
+    pol = tel.pol()
+    return np.asarray(noise_variance(pol - pol.mean(axis=0), fs=tel.fs), dtype=float).reshape(m)
+
+
+def _telemetry_lines(total, tel, loop, og_range, nv):
+    from . import analysis
+
+    pol = tel.pol()
+    pol = pol - pol.mean(axis=0)
+    m = tel.n_modes
+    psd_d = tel.disturbance_psd(nv)
     replay = analysis.replay_variance(total, pol, loop, nv)
     bound = analysis.minimum_variance(psd_d, loop, nv)
     ogs = np.geomspace(*og_range, 7)

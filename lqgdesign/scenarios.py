@@ -92,7 +92,9 @@ class Scenario:
     fs : float
         Frame rate in Hz.
     models : mapping of str to DisturbanceModel
-        Component name -> state-space model, for the components that have one.
+        Component name -> state-space model, for the components that have one on every
+        mode (the vibrations of :func:`micado`; none for :func:`micado_high_orders`, whose
+        lines are on two of its modes).
     wfs_wavelength : float
         Sensing wavelength in m.
     psf_wavelength : float
@@ -135,6 +137,9 @@ class Scenario:
             Residual tip-tilt variance per axis in mas^2, finite and >= 0 (e.g. the
             output of :func:`lqgdesign.residual_variance`); the result has its shape.
         """
+        if self.unit != "mas":
+            raise LqgDesignError(f"tip_tilt_strehl needs a tip-tilt scenario (unit mas), this "
+                                 f"one is in {self.unit}: use lqgdesign.analysis.strehl")
         return tip_tilt_strehl(variance, wavelength=self.psf_wavelength,
                                diameter=self.diameter)
 

@@ -29,6 +29,7 @@ comparison with the seed.
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import os
 import sys
@@ -72,6 +73,7 @@ def bench_tilt() -> AtmosphericTilt:
     return AtmosphericTilt(atm, diameter=lq.scenarios.MICADO_DIAMETER)
 
 
+@functools.lru_cache(maxsize=1)
 def vibration_ratio() -> float:
     """The MICADO vibrations' rms over the MICADO atmospheric tilt rms (per axis)."""
     tilt = lq.scenarios.micado("atm", duration=0.1, seed=0).psds["atm"]
@@ -81,7 +83,7 @@ def vibration_ratio() -> float:
 def bench_point(case, line_fraction, vibration_scale, design_lqg, quick, rng):
     """Integrator gain and (with ``design_lqg``) the designed LQG on one bench case."""
     warnings.simplefilter("ignore")
-    fs, n = lq.scenarios.MICADO_FS, int(2 * POL_SECONDS * lq.scenarios.MICADO_FS)
+    fs, n = lq.scenarios.MICADO_FS, int(POL_SECONDS * lq.scenarios.MICADO_FS)
     grid = lq.disturbances.grid_size(n)
     tilt = bench_tilt()
     atm_rms = float(np.sqrt(np.mean(tilt.variance())))
@@ -113,8 +115,7 @@ def bench_point(case, line_fraction, vibration_scale, design_lqg, quick, rng):
     seed = int(rng.integers(2**31))
     d = sum(synthesize(psds[k], n, seed=seed + i) for i, k in enumerate(psds) if k != "lines")
     d = d + lines_model.simulate(n, seed=seed + 7)
-    half = n // 2
-    run = lq.simulate(lq.integrator(0.3, fs=fs, n_modes=2), d[:half], loop, nv, seed=seed + 8)
+    run = lq.simulate(lq.integrator(0.3, fs=fs, n_modes=2), d, loop, nv, seed=seed + 8)
     pol = lq.Telemetry.from_simulation(run, loop).pol()
     options = {"orders": (4, 8), "fudges": (1.0, 10.0), "fine": False} if quick else {}
     var, orders, fudges = [], [], []

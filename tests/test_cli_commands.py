@@ -115,6 +115,10 @@ def test_split_design_and_plain_array_input(files, tmp_path, capsys):
     (["simulate", "integrator:0.3", "--scenario", "keck:atm", "-o", "r.fits"], "scenario"),
     (["simulate", "integrator:0.3", "--scenario", "micado:atm", "--duration", "-1", "-o",
       "r.fits"], "duration"),
+    (["simulate", "integrator:0.3", "--scenario", "micado:atm", "--seed", "-1", "-o",
+      "r.fits"], "--seed"),
+    (["simulate", "integrator:0.3:1:2", "--scenario", "micado:atm", "-o", "r.fits"],
+     "integrator"),
     (["study", "no_such_study"], "not one of"),
     (["frobnicate"], "invalid choice"),
 ])

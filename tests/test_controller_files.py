@@ -97,8 +97,28 @@ def test_split_hybrid_and_robust_controllers(tmp_path, suffix):
     save(hyb.controller, path, design=hyb)
     h = load(path).header
     assert (h["KIND1"], h["KIND2"]) == ("integrator", "LQG")
-    assert h["GAIN1"] == hyb.gains[0] and h["LEAK1"] == 0.99 and h["ORDER2"] == 2
+    # provenance floats: 15 significant digits in FITS, exact in NPZ
+    assert h["GAIN1"] == pytest.approx(hyb.gains[0], rel=1e-14)
+    assert h["LEAK1"] == 0.99 and h["ORDER2"] == 2
     assert (h["OGLO"], h["OGHI"]) == (0.5, 2.0)
+
+
+def test_small_noise_variances_fit_a_fits_header(tmp_path):
+    # a FITS value holds 20 characters: provenance floats are kept to 15 significant digits
+    # (a bright star's noise, 1e-3 mas^2 and below, has 17 in its repr)
+    rng = np.random.default_rng(5)
+    pol = rng.standard_normal((4096, 2)) * 0.03
+    nv = np.array([1.2345678901234567e-3, 9.87654321098765e-6])
+    hyb = lq.tune.design_hybrid(pol, fs=FS, lqg_modes=[], noise_var=nv)
+    save(hyb.controller, tmp_path / "c.fits", design=hyb)
+    h = load(tmp_path / "c.fits").header
+    np.testing.assert_allclose([h["NOISE1"], h["NOISE2"]], nv, rtol=1e-14)
+    assert "OGLO" not in h
+    # and an integrator-only design made robust records its og_range
+    hyb = lq.tune.design_hybrid(pol, fs=FS, lqg_modes=[], noise_var=nv, og_range=(0.5, 2.0))
+    save(hyb.controller, tmp_path / "c.npz", design=hyb)
+    h = load(tmp_path / "c.npz").header
+    assert (h["OGLO"], h["OGHI"]) == (0.5, 2.0) and h["NOISE1"] == nv[0]
 
 
 def test_bad_arguments(tmp_path, design):
@@ -132,7 +152,7 @@ def test_corrupt_truncated_and_foreign_files_refused(tmp_path, design, suffix):
         path.write_bytes(bad)
         with pytest.raises(DataFileError, match="ctrl"):
             load(path)
-    # one flipped byte in the data of the last matrix: the checksum (FITS) or the zip CRC
+    # one flipped byte in the data of A1: the checksum (FITS) or the zip CRC
     flipped = bytearray(good)
     flipped[at] ^= 0x01
     path.write_bytes(bytes(flipped))

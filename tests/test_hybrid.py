@@ -165,6 +165,23 @@ def test_design_hybrid_from_pol():
     assert np.all(exact[:2] < 0.5 * integ[:2])
 
 
+def test_design_hybrid_in_parallel_processes_gives_the_same_design():
+    # jobs=2 spawns two workers on one BLAS thread each: same choices, same controller to
+    # the rounding of the BLAS
+    rng = np.random.default_rng(8)
+    tt = V(1.5, 0.4, 6.0, fs=FS) + V(37.0, 0.002, 3.0, fs=FS)
+    pol = lq.DisturbanceModel.stack([tt, tt]).simulate(6000, seed=rng) \
+        + 0.4 * rng.standard_normal((6000, 2))
+    opts = {"fs": FS, "noise_var": 0.16, "orders": (4, 8), "fudges": (1.0, 3.0), "fine": False}
+    one = lq.tune.design_hybrid(pol, jobs=1, **opts)
+    two = lq.tune.design_hybrid(pol, jobs=2, **opts)
+    assert [d.order for d in one.designs] == [d.order for d in two.designs]
+    assert [d.fudge for d in one.designs] == [d.fudge for d in two.designs]
+    z = np.exp(2j * np.pi * np.array([0.5, 37.0, 150.0]) / FS)
+    np.testing.assert_allclose(np.asarray(two.controller(z)), np.asarray(one.controller(z)),
+                               rtol=1e-8, atol=1e-12)
+
+
 def test_design_hybrid_bad_input():
     pol = np.random.default_rng(0).standard_normal((2048, 3))
     for bad in ([3], [0, 0], [-1], [[0, 1]]):

@@ -154,6 +154,8 @@ def test_high_orders_with_astigmatism_vibrations():
     plain = micado_high_orders(modes=(4, 6, 5), duration=20.0, seed=4)
     assert plain.case == "high-orders"
     np.testing.assert_array_equal(plain.d, sc.components["atm"])
+    with pytest.raises(LqgDesignError, match="unit mas"):
+        sc.tip_tilt_strehl(1.0)
     for kwargs, name in (({"modes": (3, 5)}, "modes"), ({"modes": (5, 5)}, "modes"),
                          ({"modes": (4, 5), "astigmatism_vibrations": vibs}, "astigmatism"),
                          ({"modes": (5, 6), "astigmatism_vibrations": [1.0]}, "vibrations"),

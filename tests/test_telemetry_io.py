@@ -434,3 +434,32 @@ def test_save_replaces_existing_file(tmp_path):
     new = _telemetry(shape=(80,), og_est=2.0)
     new.save(path)
     _assert_same(new, Telemetry.load(path))
+
+
+def test_plain_arrays(tmp_path):
+    from lqgdesign.telemetry import load_plain_telemetry
+
+    rng = np.random.default_rng(3)
+    data = rng.standard_normal((500, 4))
+    np.save(tmp_path / "t.npy", data)
+    np.savetxt(tmp_path / "t.csv", data, delimiter=",", header="y0,y1,u0,u1")
+    for name in ("t.npy", "t.csv"):
+        tel = load_plain_telemetry(tmp_path / name, fs=500.0, delay=2)
+        np.testing.assert_allclose(tel.measurements, data[:, :2], rtol=1e-15)
+        np.testing.assert_allclose(tel.commands, data[:, 2:], rtol=1e-15)
+    bad = data.copy()
+    bad[3, 1] = np.nan
+    np.save(tmp_path / "nan.npy", bad)
+    np.save(tmp_path / "odd.npy", data[:, :3])
+    np.save(tmp_path / "obj.npy", np.array([{"a": 1}], dtype=object))
+    (tmp_path / "text.csv").write_text("1,2\nthree,4\n")
+    for name, match in (("nan.npy", "NaN"), ("odd.npy", "2 n_modes"), ("obj.npy", "readable"),
+                        ("text.csv", "readable"), ("missing.npy", "no such file")):
+        with pytest.raises(DataFileError, match=match):
+            load_plain_telemetry(tmp_path / name, fs=500.0, delay=2)
+    for kwargs, match in (({"fs": 500.0, "delay": None}, "delay"),
+                          ({"fs": -1.0, "delay": 2}, "fs"), ({"fs": 500.0, "delay": 600}, "delay")):
+        with pytest.raises(LqgDesignError, match=match):
+            load_plain_telemetry(tmp_path / "t.npy", **kwargs)
+    with pytest.raises(LqgDesignError, match="must end in"):
+        load_plain_telemetry(tmp_path / "t.txt", fs=500.0, delay=2)

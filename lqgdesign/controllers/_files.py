@@ -9,7 +9,9 @@ FITS layout (format ``lqgdesign-controller``, version 1), readable by any FITS t
   the input telemetry file, when given), and from the design when given: ``NOISEi``
   (noise variance of mode i), ``KINDi`` (``LQG`` or ``integrator``), ``ORDERi``,
   ``HORIZi`` and ``FUDGEi`` (LQG modes), ``GAINi`` and ``LEAKi`` (integrator modes),
-  ``METHOD``, ``OGLO`` / ``OGHI`` (the og_range of a robust design);
+  ``METHOD``, ``OGLO`` / ``OGHI`` (the og_range of a robust design); these provenance
+  values are rounded to 15 significant digits (a FITS value holds 20 characters), ``FS`` is
+  stored exactly (refused if it cannot be);
 - image HDUs ``A1``, ``B1``, ``C1``: the RTC form ``s_k = A1 s_{k-1} + B1 y_k``,
   ``u_k = C1 s_k`` (:func:`lqgdesign.controllers.to_rtc_form`), float64.
 
@@ -21,7 +23,6 @@ primary header's keys and values as JSON (no object arrays: read with
 
 from __future__ import annotations
 
-import importlib.metadata
 import json
 import os
 import warnings
@@ -34,6 +35,7 @@ from astropy.io import fits
 from astropy.utils.exceptions import AstropyWarning
 
 from .._files import atomic_write, file_int, file_real, file_sha256, path_kind
+from .._version import VERSION
 from ..errors import DataFileError, LqgDesignError
 from ._base import controller_matrices
 from ._rtc import from_rtc_form, to_rtc_form
@@ -117,9 +119,12 @@ def save(controller, path, *, delay=None, design=None, telemetry=None) -> None:
     header["SPLIT"] = C1.shape[0] == 2 * m
     for i, label in enumerate(_labels(m, header["SPLIT"]), start=1):
         header[f"OUT{i}"] = label
-    header["SWVER"] = importlib.metadata.version("lqgdesign")
+    header["SWVER"] = VERSION
     if telemetry is not None:
-        header["TELSHA"] = file_sha256(telemetry)
+        try:
+            header["TELSHA"] = file_sha256(telemetry)
+        except LqgDesignError as exc:
+            raise LqgDesignError(f"telemetry: {exc}") from None
     if design is not None:
         header |= _design_header(design, m)
     writer = _write_fits if kind == ".fits" else _write_npz
@@ -148,7 +153,6 @@ def load(path) -> ControllerFile:
     if not os.path.isfile(path):
         raise DataFileError(f"path {path!r}: no such file (or not a regular file)")
     header, mats = _read_fits(path) if kind == ".fits" else _read_npz(path)
-    _check_format(path, header)
     missing = [k for k in ("FS", "DELAY", "NMODES", "NSTATES", "SPLIT") if k not in header]
     if missing:
         raise DataFileError(f"path {path!r}: header lacks {', '.join(missing)}")
@@ -229,9 +233,7 @@ def _design_header(design, m) -> dict:
                     f"LEAK{i + 1}": float(design.leak)}
     if methods:
         out["METHOD"] = "+".join(sorted(methods))
-    og_range = getattr(design, "og_range", None)
-    if og_range is None and parts:
-        og_range = next(iter(parts.values())).og_range
+    og_range = design.og_range
     if og_range is not None:
         out["OGLO"], out["OGHI"] = float(og_range[0]), float(og_range[1])
     return out
@@ -253,6 +255,9 @@ def _write_fits(header, mats, f) -> None:
     hdr = fits.Header()
     for key, value in header.items():
         card = key if len(key) <= 8 else f"HIERARCH {key}"
+        if isinstance(value, float) and key != "FS":
+            # provenance: 15 significant digits always fit the 20-character value field
+            value = float(f"{value:.15g}")
         hdr[card] = (value, _COMMENTS.get(key, _COMMENTS.get(key.rstrip("0123456789"), "")))
         if isinstance(value, float) and fits.Card.fromstring(hdr.cards[card].image).value \
                 != value:
@@ -313,6 +318,7 @@ def _read_npz(path):
         raise DataFileError(f"path {path!r}: header is not valid JSON: {exc}") from None
     if not isinstance(header, dict):
         raise DataFileError(f"path {path!r}: header must be a JSON object")
+    _check_format(path, header)
     return header, [_matrix(path, name, arrays[name]) for name in _MATRICES]
 
 

@@ -19,7 +19,6 @@ What the telemetry gives (the report's assumptions, stated in the page too):
 from __future__ import annotations
 
 import datetime
-import importlib.metadata
 import io
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,8 +27,10 @@ import jinja2
 import numpy as np
 from matplotlib.figure import Figure
 
+from .. import _validate as v
 from .._files import atomic_write
 from .._simulate import simulate
+from .._version import VERSION
 from ..actuator import Actuator
 from ..analysis import (
     margins,
@@ -49,7 +50,6 @@ from ..controllers._base import controller_matrices
 from ..errors import LqgDesignError
 from ..identify import noise_variance
 from ..loop import Loop, require_loop
-from ..models import Psd
 from ..telemetry import Telemetry
 from ..tune import best_integrator_gain
 
@@ -77,8 +77,8 @@ class _Section:
 
 
 def controller_report(controller, *, loop: Loop, telemetry: Telemetry | None = None,
-                      design=None, og_range=None, source=None, title: str | None = None,
-                      command: str | None = None) -> str:
+                      design=None, noise_var=None, og_range=None, source=None,
+                      title: str | None = None, command: str | None = None) -> str:
     """The HTML report of ``controller`` (see the module docstring), as a string.
 
     Parameters
@@ -94,6 +94,9 @@ def controller_report(controller, *, loop: Loop, telemetry: Telemetry | None = N
     design : Design or HybridDesign, optional
         The design that made the controller: its model spectra, search and noise
         variance enter the report.
+    noise_var : float or (n_modes,) array, optional
+        Noise variance of the telemetry's POL (> 0); default the design's, else
+        estimated by :func:`lqgdesign.identify.noise_variance`.
     og_range : (float, float), optional
         Interval of true optical gain for the OG sweep (default :data:`REPORT_OG_RANGE`)
         and for the stability check.
@@ -117,7 +120,7 @@ def controller_report(controller, *, loop: Loop, telemetry: Telemetry | None = N
     prov = [("controller", f"{m} mode(s), {A.shape[0]} states"
              + (", split into slow and fast outputs" if split else "")),
             ("loop", f"{loop.fs:g} Hz, delay {loop.delay} frames"),
-            ("lqgdesign", importlib.metadata.version("lqgdesign")),
+            ("lqgdesign", VERSION),
             ("generated", datetime.datetime.now(datetime.timezone.utc).strftime(
                 "%Y-%m-%d %H:%M UTC"))]
     if source:
@@ -128,20 +131,27 @@ def controller_report(controller, *, loop: Loop, telemetry: Telemetry | None = N
     if telemetry is not None:
         if not isinstance(telemetry, Telemetry):
             raise LqgDesignError(f"telemetry must be a Telemetry, got {type(telemetry).__name__}")
-        if telemetry.n_modes != m or abs(telemetry.fs - loop.fs) > 1e-9 * loop.fs:
-            raise LqgDesignError(f"telemetry ({telemetry.n_modes} modes at {telemetry.fs:g} Hz) "
-                                 f"must match the controller ({m} modes at {loop.fs:g} Hz)")
-        pol = telemetry.pol() - telemetry.pol().mean(axis=0)
-        nv = (np.asarray(design.noise_var, dtype=float) if design is not None
-              else np.asarray(noise_variance(pol, fs=loop.fs), dtype=float).reshape(m))
+        if telemetry.n_modes != m or abs(telemetry.fs - loop.fs) > 1e-9 * loop.fs \
+                or telemetry.delay != loop.delay:
+            raise LqgDesignError(
+                f"telemetry ({telemetry.n_modes} modes at {telemetry.fs:g} Hz, delay "
+                f"{telemetry.delay}) must match the controller ({m} modes at {loop.fs:g} Hz, "
+                f"delay {loop.delay})")
+        pol = telemetry.pol()
+        pol = pol - pol.mean(axis=0)
+        if noise_var is not None:
+            nv = v.per_mode("noise_var", noise_var, m)
+        elif design is not None:
+            nv = np.asarray(design.noise_var, dtype=float)
+        else:
+            nv = np.asarray(noise_variance(pol, fs=loop.fs), dtype=float).reshape(m)
         psd_pol = telemetry.psd()
-        floor = 2 * nv / loop.fs
-        vals = psd_pol.values - floor
-        psd_d = Psd(psd_pol.freqs, np.maximum(vals, 1e-6 * vals.max(axis=0)), loop.fs)
+        psd_d = telemetry.disturbance_psd(nv)
         prov += [("record", f"{telemetry.n_steps} frames ({telemetry.n_steps / loop.fs:.1f} s), "
                             f"units {telemetry.units}"),
                  ("noise variance", ", ".join(f"{x:.4g}" for x in nv)
-                  + (" (the design's)" if design is not None else " (estimated)"))]
+                  + (" (given)" if noise_var is not None else " (the design's)"
+                     if design is not None else " (estimated)"))]
         warnings += _floor_warnings(psd_pol, nv, loop.fs)
     sections.append(_Section("Inputs and provenance", "inputs", tables=[_table(
         ["item", "value"], prov)]))
@@ -159,10 +169,10 @@ def controller_report(controller, *, loop: Loop, telemetry: Telemetry | None = N
             "Held-out score of every candidate of design()'s search, relative to the best "
             "(the chosen one is circled).",
             [_svg(_search_figure(searches))]))
-        for i, d in searches:
+        for label, d in searches:
             fudges = np.unique(d.candidates["fudge"])
             if d.fudge in (fudges.min(), fudges.max()) and fudges.size > 1:
-                warnings.append(f"mode {i}: the chosen fudge factor {d.fudge:g} is at the edge "
+                warnings.append(f"{label}: the chosen fudge factor {d.fudge:g} is at the edge "
                                 "of the searched grid")
 
     integ = None
@@ -270,19 +280,30 @@ def save_report(report: str, path) -> None:
     """
     if not isinstance(report, str):
         raise LqgDesignError(f"report must be a str, got {type(report).__name__}")
-    if Path(path).suffix.lower() not in (".html", ".htm"):
+    if Path(path).suffix.lower() != ".html":
         raise LqgDesignError(f"path {str(path)!r} must end in .html")
     atomic_write(path, lambda f: f.write(report.encode("utf-8")))
 
 
 # ------------------------------------------------------------------ helpers
 def _designs(design, m):
-    """(mode, Design) of every LQG mode whose design holds a search table."""
+    """(label, Design) of every search: one per LQG mode of a HybridDesign, one joint search
+    for a Design."""
     if design is None:
         return []
     if hasattr(design, "designs"):
-        return list(zip(design.lqg_modes, design.designs, strict=True))
-    return [(i, design) for i in range(min(m, 1))]
+        return [(f"mode {i}", d) for i, d in zip(design.lqg_modes, design.designs, strict=True)]
+    return [("all modes (one model)" if m > 1 else "mode 0", design)]
+
+
+def _mode_models(design, m):
+    """Mode -> (POL model, its column) for the modes a design identified."""
+    if design is None:
+        return {}
+    if hasattr(design, "designs"):
+        return {i: (d.pol_model, 0) for i, d in zip(design.lqg_modes, design.designs,
+                                                    strict=True)}
+    return {i: (design.pol_model, i) for i in range(m)}
 
 
 def _floor_warnings(psd_pol, nv, fs):
@@ -328,11 +349,12 @@ def _grid(n, *, width=11.0, height=3.0):
 def _model_figure(psd_pol, design, nv, fs, shown):
     fig, axes = _grid(len(shown))
     f = psd_pol.freqs[1:]
-    models = dict(_designs(design, psd_pol.values.shape[1]))
+    models = _mode_models(design, psd_pol.values.shape[1])
     for ax, i in zip(axes, shown, strict=False):
         ax.loglog(f, psd_pol.values[1:, i], color="0.5", lw=0.8, label="POL (Welch)")
         if i in models:
-            ax.loglog(f, models[i].pol_model.psd(f)[:, 0], color="C0", label="identified model")
+            model, col = models[i]
+            ax.loglog(f, model.psd(f)[:, col], color="C0", label="identified model")
         ax.axhline(2 * nv[i] / fs, color="C3", ls=":", label="noise level")
         ax.set(title=f"mode {i}", xlabel="frequency [Hz]", ylabel="PSD [units$^2$/Hz]")
         ax.grid(True, which="both", alpha=0.3)
@@ -342,13 +364,13 @@ def _model_figure(psd_pol, design, nv, fs, shown):
 
 def _search_figure(searches):
     fig, axes = _grid(min(len(searches), REPORT_MODES))
-    for ax, (i, d) in zip(axes, searches, strict=False):
+    for ax, (label, d) in zip(axes, searches, strict=False):
         cand = d.candidates
         ok = np.isfinite(cand["score"])
         rel = np.log10(cand["score"][ok] / np.min(cand["score"][ok]))
         sc = ax.scatter(cand["fudge"][ok], cand["order"][ok], c=rel, cmap="viridis_r", s=18)
         ax.scatter([d.fudge], [d.order], s=120, facecolors="none", edgecolors="r")
-        ax.set(xscale="log", title=f"mode {i}: order {d.order}, fudge {d.fudge:.3g}",
+        ax.set(xscale="log", title=f"{label}: order {d.order}, fudge {d.fudge:.3g}",
                xlabel="fudge factor", ylabel="order")
         fig.colorbar(sc, ax=ax, label="log10(score / best)")
     return fig
@@ -401,7 +423,7 @@ def _og_figure(sweeps, shown):
     fig, axes = _grid(len(shown))
     for ax, i in zip(axes, shown, strict=False):
         for k, (label, sw) in enumerate(sweeps.items()):
-            stable = sw.stable if sw.stable.ndim == 1 else sw.stable[:, i]
+            stable = sw.stable
             ratio = np.where(stable, sw.ratio[:, i], np.nan)
             ax.loglog(sw.og, ratio, marker=".", color=f"C{k}", label=label)
             if np.any(~stable):

@@ -218,6 +218,24 @@ class Telemetry:
         return welch_psd(x, fs=self.fs, nperseg=nperseg, window=window, overlap=overlap,
                          detrend=detrend)
 
+    def disturbance_psd(self, noise_var) -> Psd:
+        """Estimate of the disturbance PSD: the POL's Welch PSD minus the white noise.
+
+        ``S_d = max(S_p - 2 noise_var / fs, 1e-6 max_f S_p)`` per mode (the one-sided level
+        of a white noise of variance ``noise_var`` is ``2 noise_var / fs``; the floor keeps
+        the estimate positive where the noise dominates). It has the Welch resolution of
+        :meth:`psd`: a narrow line is spread over a bin.
+
+        Parameters
+        ----------
+        noise_var : float or (n_modes,) array
+            Variance of the measurement noise in the POL (>= 0), per mode.
+        """
+        nv = v.per_mode("noise_var", noise_var, self.n_modes, allow_zero=True)
+        p = self.psd()
+        vals = p.values - 2 * nv / self.fs
+        return Psd(p.freqs, np.maximum(vals, 1e-6 * p.values.max(axis=0)), self.fs)
+
     # -- files ------------------------------------------------------------------------------
 
     def save(self, path) -> None:
@@ -320,7 +338,8 @@ def load_plain_telemetry(path, *, fs, delay, og_est=1.0, units: str = "mas") -> 
         A missing or unreadable file, or an array that is not 2-D with an even number
         of columns, or holds non-finite samples.
     LqgDesignError
-        Unknown suffix, or bad ``fs``, ``delay``, ``og_est`` or ``units``.
+        Unknown suffix, bad ``fs``, ``delay``, ``og_est`` or ``units``, or a record of
+        ``delay`` frames or fewer.
     """
     path, kind = path_kind(path, PLAIN_SUFFIXES)
     if not os.path.isfile(path):
@@ -337,11 +356,7 @@ def load_plain_telemetry(path, *, fs, delay, og_est=1.0, units: str = "mas") -> 
         raise DataFileError(f"path {path!r} must hold a real 2-D array with 2 n_modes columns "
                             f"(measurements, then commands), got dtype {data.dtype}, shape "
                             f"{data.shape}")
+    if not np.all(np.isfinite(data)):
+        raise DataFileError(f"path {path!r} holds NaN or infinite samples")
     m = data.shape[1] // 2
-    try:
-        return Telemetry(data[:, :m], data[:, m:], fs=fs, delay=delay, og_est=og_est,
-                         units=units)
-    except LqgDesignError as exc:
-        if not np.all(np.isfinite(data)) or data.shape[0] <= delay:
-            raise DataFileError(f"path {path!r}: {exc}") from None
-        raise
+    return Telemetry(data[:, :m], data[:, m:], fs=fs, delay=delay, og_est=og_est, units=units)

@@ -68,6 +68,8 @@ class HybridDesign:
     predicted_variance : (n_modes,) array
         Residual variance per mode predicted from the record: the held-out replay of
         each LQG design, the replay of the whole record for each integrator.
+    og_range : (float, float) or None
+        The interval of true optical-gain mismatch the design was made robust for.
     loop : Loop
         The loop designed for.
     time : float
@@ -82,6 +84,7 @@ class HybridDesign:
     leak: float
     noise_var: np.ndarray
     predicted_variance: np.ndarray
+    og_range: tuple | None
     loop: Loop
     time: float
 
@@ -198,7 +201,7 @@ def design_hybrid(pol, *, fs=None, delay=None, lqg_modes=(0, 1), leak=HYBRID_LEA
     controller = hybrid(blocks, modes=groups)
     for arr in (gains, nv, predicted):
         arr.setflags(write=False)
-    return HybridDesign(controller, lqg_set, rest, tuple(designs), gains, lk, nv, predicted,
+    return HybridDesign(controller, lqg_set, rest, tuple(designs), gains, lk, nv, predicted, rng,
                         loop, time.perf_counter() - t_start)
 
 
