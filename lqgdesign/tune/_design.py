@@ -289,13 +289,7 @@ def design(pol, *, fs=None, delay=None, noise_var=None, orders=None, fudges=None
     coarse_orders = _orders(orders, m, method)
     coarse_fudges = _fudges(fudges)
 
-    if noise_var is None:
-        nv = np.asarray(noise_variance(data, fs=fs), dtype=float).reshape(m)
-        if not np.all(np.isfinite(nv) & (nv > 0)):
-            raise LqgDesignError(
-                f"the estimated noise variance must be finite and > 0, got {nv}; pass noise_var")
-    else:
-        nv = v.per_mode("noise_var", noise_var, m)
+    nv = _noise_var(data, fs, noise_var)
 
     n_val = int(round(frac * data.shape[0]))
     n_train = data.shape[0] - n_val
@@ -561,6 +555,18 @@ def _input(pol, fs, delay):
     fs = v.positive("fs", fs)
     delay = v.integer("delay", 2 if delay is None else delay, minimum=1)
     return v.centred_series("pol", pol, min_length=DESIGN_MIN_STEPS), fs, delay
+
+
+def _noise_var(data, fs, noise_var) -> np.ndarray:
+    """``noise_var`` checked per mode, or estimated from the POL when None."""
+    m = data.shape[1]
+    if noise_var is not None:
+        return v.per_mode("noise_var", noise_var, m)
+    nv = np.asarray(noise_variance(data, fs=fs), dtype=float).reshape(m)
+    if not np.all(np.isfinite(nv) & (nv > 0)):
+        raise LqgDesignError(
+            f"the estimated noise variance must be finite and > 0, got {nv}; pass noise_var")
+    return nv
 
 
 def _orders(orders, m, method):

@@ -31,9 +31,8 @@ from ..analysis import replay_variance
 from ..controllers import controller_matrices, hybrid, integrator
 from ..controllers._base import as_statespace
 from ..errors import LqgDesignError
-from ..identify import noise_variance
 from ..loop import Loop
-from ._design import Design, _input, _progress, design
+from ._design import Design, _input, _noise_var, _progress, design
 from ._gain import largest_stable_gain
 from ._robust import check_og_range
 
@@ -158,13 +157,7 @@ def design_hybrid(pol, *, fs=None, delay=None, lqg_modes=(0, 1), leak=HYBRID_LEA
     if lk > 1:
         raise LqgDesignError(f"leak must be in (0, 1], got {leak!r}")
     rng = None if og_range is None else check_og_range(og_range)
-    if noise_var is None:
-        nv = np.asarray(noise_variance(data, fs=fs), dtype=float).reshape(m)
-        if not np.all(np.isfinite(nv) & (nv > 0)):
-            raise LqgDesignError(
-                f"the estimated noise variance must be finite and > 0, got {nv}; pass noise_var")
-    else:
-        nv = v.per_mode("noise_var", noise_var, m)
+    nv = _noise_var(data, fs, noise_var)
     loop = Loop(fs, delay)
 
     jobs = min(v.integer("jobs", jobs, minimum=1), max(len(lqg_set), 1), os.cpu_count() or 1)
