@@ -27,12 +27,19 @@ import time
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
-from . import demo
+from . import analysis, controllers, demo, report, scenarios, tune
 from ._files import file_sha256
+from ._simulate import simulate, simulate_split
+from ._version import VERSION
+from .actuator import Actuator
 from .errors import LqgDesignError
+from .identify import noise_variance
+from .loop import Loop
 from .report import save_figure
 from .scenarios import MICADO_MAGNITUDE
+from .telemetry import PLAIN_SUFFIXES, Telemetry, load_plain_telemetry
 
 __all__ = ["main"]
 
@@ -83,8 +90,7 @@ def main(argv=None) -> int:
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="lqgdesign", description="Data-driven LQG design for AO tip-tilt and "
                      "low-order modes.")
-    from . import __version__
-    parser.add_argument("--version", action="version", version=f"lqgdesign {__version__}")
+    parser.add_argument("--version", action="version", version=f"lqgdesign {VERSION}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     p = sub.add_parser("demo", help="integrator vs designed LQG vs bound on the MICADO cases")
@@ -166,8 +172,6 @@ def _demo(args) -> int:
 
 
 def _design(args) -> int:
-    from . import controllers, report, tune
-
     t0 = time.perf_counter()
     _check_output(args.output, (".fits", ".npz"), "-o/--output")
     if args.report:
@@ -195,10 +199,6 @@ def _design(args) -> int:
 
 
 def _analyze(args) -> int:
-    from . import analysis, controllers, report
-    from .actuator import Actuator
-    from .loop import Loop
-
     cf = controllers.load(args.controller)
     loop = Loop(cf.fs, cf.delay)
     og_range = _og_range(args.og_range) or report.REPORT_OG_RANGE
@@ -236,12 +236,6 @@ def _analyze(args) -> int:
 
 
 def _simulate(args) -> int:
-    from . import analysis, controllers, scenarios
-    from ._simulate import simulate, simulate_split
-    from .actuator import Actuator
-    from .loop import Loop
-    from .telemetry import Telemetry
-
     _check_output(args.output, (".fits", ".npz"), "-o/--output")
     if args.seed < 0:
         raise LqgDesignError(f"--seed must be an integer >= 0, got {args.seed}")
@@ -315,7 +309,6 @@ class _Progress:
     def __init__(self, total, *, quiet):
         self.bar, self.integrators_seen = None, False
         if not quiet:
-            from tqdm import tqdm
             self.bar = tqdm(total=total, desc="design", unit="step", file=sys.stderr,
                             bar_format="{desc}: {bar:24} {n_fmt}/{total_fmt} [{elapsed}]"
                                        "{postfix}")
@@ -341,8 +334,6 @@ class _Progress:
 def _read_telemetry(path, fs, delay, *, plain=(None, None)):
     """The telemetry file; ``plain`` gives the rate and delay of a plain array when the
     options do not (analyze takes the controller's)."""
-    from .telemetry import PLAIN_SUFFIXES, Telemetry, load_plain_telemetry
-
     if Path(path).suffix.lower() in PLAIN_SUFFIXES:
         fs, delay = (plain[0] if fs is None else fs), (plain[1] if delay is None else delay)
         if fs is None or delay is None:
@@ -414,8 +405,6 @@ def _design_summary(hyb, args, seconds) -> str:
 
 def _noise_var(tel, header):
     """The noise variance the controller file records (its design's), else estimated."""
-    from .identify import noise_variance
-
     m = tel.n_modes
     nv = np.array([header.get(f"NOISE{i + 1}", np.nan) for i in range(m)], dtype=float)
     if np.all(np.isfinite(nv) & (nv > 0)):
@@ -425,8 +414,6 @@ def _noise_var(tel, header):
 
 
 def _telemetry_lines(total, tel, loop, og_range, nv):
-    from . import analysis
-
     pol = tel.pol()
     pol = pol - pol.mean(axis=0)
     m = tel.n_modes
