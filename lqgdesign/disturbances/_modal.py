@@ -206,15 +206,18 @@ class ModalAtmosphere:
         f = _temporal_freqs(freqs, self.atmosphere)
         prof, D = self.atmosphere.profile, self.diameter
         out = np.zeros((f.size, self.n_modes))
-        for col, j in enumerate(self.modes):
-            n, m = noll_indices(j)
-            sign = 1.0 if j % 2 == 0 else -1.0
-            for w, speed, psi in zip(prof.weights, prof.wind_speed,
-                                     np.radians(prof.wind_direction), strict=True):
-                q = f * D / speed
-                g = _kernel_eval(q, n, 0, self._beta)
+        orders = [noll_indices(j) for j in self.modes]
+        for w, speed, psi in zip(prof.weights, prof.wind_speed,
+                                 np.radians(prof.wind_direction), strict=True):
+            q = f * D / speed
+            # G_n and H_nm at this layer's q, once for all the modes that share them
+            kernels = {nm: _kernel_eval(q, *nm, self._beta)
+                       for nm in {(n, 0) for n, _ in orders} | set(orders)}
+            for col, (j, (n, m)) in enumerate(zip(self.modes, orders, strict=True)):
+                g = kernels[(n, 0)]
                 if m:
-                    g = g + sign * np.cos(2 * m * psi) * _kernel_eval(q, n, m, self._beta)
+                    sign = 1.0 if j % 2 == 0 else -1.0
+                    g = g + sign * np.cos(2 * m * psi) * kernels[(n, m)]
                 out[:, col] += w * D / speed * g
         return self._scale * out
 
@@ -256,11 +259,14 @@ def _radial_nodes(beta):
                                      np.linspace(4.0, 400.0, 40001)]))
 
 
-@lru_cache(maxsize=256)
-def _kernel(n, m, beta):
-    """``(q grid, values)`` of ``G_n`` (m = 0) or ``H_nm`` (module docstring)."""
+@lru_cache(maxsize=64)
+def _kernels(n, beta):
+    """``(q grid, {m: values})``: ``G_n`` (key 0) and ``H_nm`` for every ``m > 0`` of radial
+    order ``n`` (module docstring). They share their nodes and the Bessel factor, the costly
+    part, which is evaluated once per node set."""
     q_grid = np.geomspace(_Q_LO, _Q_HI, int(round(_PER_DECADE * np.log10(_Q_HI / _Q_LO))) + 1)
-    vals = np.empty(q_grid.size)
+    ms = [m for m in range(n % 2, n + 1, 2) if m]
+    vals = {m: np.empty(q_grid.size) for m in [0, *ms]}
     for i, q in enumerate(q_grid):
         # geometric nodes for the 1/q (or outer-scale) core, then a step of 0.05 in x
         # (40 per period of the Bessel factor's oscillation) out to where u^(-10/3) has
@@ -271,10 +277,18 @@ def _kernel(n, m, beta):
                                       np.linspace(0.0, top, int(top / 0.05) + 1)]))
         u = q * q + x * x
         h = (u + beta * beta) ** (-11 / 6) * _filter(n, np.sqrt(u))
-        if m:
-            h = h * np.cos(2 * m * np.arctan2(x, q))
-        vals[i] = 4 * np.trapezoid(h, x)
+        vals[0][i] = 4 * np.trapezoid(h, x)
+        if ms:
+            angle = np.arctan2(x, q)
+        for m in ms:
+            vals[m][i] = 4 * np.trapezoid(h * np.cos(2 * m * angle), x)
     return q_grid, vals
+
+
+def _kernel(n, m, beta):
+    """``(q grid, values)`` of ``G_n`` (m = 0) or ``H_nm`` (module docstring)."""
+    q_grid, vals = _kernels(n, beta)
+    return q_grid, vals[m]
 
 
 def _kernel_eval(q, n, m, beta):
