@@ -63,6 +63,14 @@ def path_kind(path, suffixes) -> tuple[str, str]:
     return path, kind
 
 
+def existing_file(path, suffixes) -> tuple[str, str]:
+    """:func:`path_kind` for a file to read: :class:`DataFileError` if it is not there."""
+    path, kind = path_kind(path, suffixes)
+    if not os.path.isfile(path):
+        raise DataFileError(f"path {path!r}: no such file (or not a regular file)")
+    return path, kind
+
+
 def file_real(path, key, value) -> float:
     """A metadata value read from ``path`` that must be a finite number > 0."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) \

@@ -24,7 +24,6 @@ primary header's keys and values as JSON (no object arrays: read with
 from __future__ import annotations
 
 import json
-import os
 import warnings
 from dataclasses import dataclass
 from types import MappingProxyType
@@ -34,7 +33,7 @@ import numpy as np
 from astropy.io import fits
 from astropy.utils.exceptions import AstropyWarning
 
-from .._files import atomic_write, file_int, file_real, file_sha256, path_kind
+from .._files import atomic_write, existing_file, file_int, file_real, file_sha256, path_kind
 from .._version import VERSION
 from ..errors import DataFileError, LqgDesignError
 from ._base import controller_matrices
@@ -149,9 +148,7 @@ def load(path) -> ControllerFile:
     LqgDesignError
         Unknown suffix.
     """
-    path, kind = path_kind(path, CONTROLLER_SUFFIXES)
-    if not os.path.isfile(path):
-        raise DataFileError(f"path {path!r}: no such file (or not a regular file)")
+    path, kind = existing_file(path, CONTROLLER_SUFFIXES)
     header, mats = _read_fits(path) if kind == ".fits" else _read_npz(path)
     missing = [k for k in ("FS", "DELAY", "NMODES", "NSTATES", "SPLIT") if k not in header]
     if missing:

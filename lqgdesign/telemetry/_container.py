@@ -19,13 +19,12 @@ which is ``d_{k-delay+1} + w_k / og`` when ``og_est == og``.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 
 import numpy as np
 
 from .. import _validate as v
-from .._files import path_kind
+from .._files import existing_file
 from .._simulate import SimulationResult
 from ..errors import DataFileError, LqgDesignError
 from ..loop import Loop, require_loop
@@ -341,9 +340,7 @@ def load_plain_telemetry(path, *, fs, delay, og_est=1.0, units: str = "mas") -> 
         Unknown suffix, bad ``fs``, ``delay``, ``og_est`` or ``units``, or a record of
         ``delay`` frames or fewer.
     """
-    path, kind = path_kind(path, PLAIN_SUFFIXES)
-    if not os.path.isfile(path):
-        raise DataFileError(f"path {path!r}: no such file (or not a regular file)")
+    path, kind = existing_file(path, PLAIN_SUFFIXES)
     try:
         data = (np.load(path, allow_pickle=False) if kind == ".npy"
                 else np.loadtxt(path, delimiter=",", comments="#", ndmin=2))

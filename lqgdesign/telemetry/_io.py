@@ -26,7 +26,6 @@ a failed save leaves no partial file (and an existing file untouched).
 
 from __future__ import annotations
 
-import os
 import warnings
 from types import SimpleNamespace
 
@@ -34,7 +33,7 @@ import numpy as np
 from astropy.io import fits
 from astropy.utils.exceptions import AstropyWarning
 
-from .._files import atomic_write, file_int, file_real, file_str, path_kind
+from .._files import atomic_write, existing_file, file_int, file_real, file_str, path_kind
 from ..errors import DataFileError, LqgDesignError
 
 # read_fields and write_fields are the container's plumbing, not public
@@ -94,9 +93,7 @@ def read_fields(path) -> dict:
     LqgDesignError
         Unknown suffix.
     """
-    path, kind = path_kind(path, SUFFIXES)
-    if not os.path.isfile(path):
-        raise DataFileError(f"path {path!r}: no such file (or not a regular file)")
+    path, kind = existing_file(path, SUFFIXES)
     fields = _read_fits(path) if kind == ".fits" else _read_npz(path)
     y, u = fields.pop("measurements"), fields.pop("commands")
     n_modes = fields.pop("n_modes")
