@@ -56,14 +56,20 @@ def best_integrator_gain(disturbance, loop: Loop, noise_var, *, leak=1.0,
             c = integrator(g, fs=loop.fs, leak=lk[i])
             return float(residual_variance(c, sub, sub_loop, nv[i])[0])
 
-        grid = g_max * np.linspace(0.01, 0.99, n_grid)
-        vals = np.array([cost(g) for g in grid])
-        j = int(np.argmin(vals))
-        lo, hi = grid[max(j - 1, 0)], grid[min(j + 1, n_grid - 1)]
-        res = minimize_scalar(cost, bounds=(lo, hi), method="bounded",
-                              options={"xatol": 1e-6 * g_max})
-        gains[i] = res.x if res.fun <= vals[j] else grid[j]
+        gains[i] = scan_and_refine(cost, g_max * np.linspace(0.01, 0.99, n_grid),
+                                   xatol=1e-6 * g_max)[0]
     return gains
+
+
+def scan_and_refine(cost, grid, *, xatol) -> tuple[float, float]:
+    """``(x, cost(x))`` at the best point of ``grid``, refined by bounded scalar minimisation
+    between its neighbours (kept only if it does better)."""
+    vals = np.array([cost(x) for x in grid])
+    j = int(np.argmin(vals))
+    lo, hi = grid[max(j - 1, 0)], grid[min(j + 1, len(grid) - 1)]
+    res = minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": xatol})
+    return (float(res.x), float(res.fun)) if res.fun <= vals[j] else (float(grid[j]),
+                                                                       float(vals[j]))
 
 
 

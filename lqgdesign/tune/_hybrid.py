@@ -23,7 +23,6 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
-from scipy.optimize import minimize_scalar
 from threadpoolctl import threadpool_limits
 
 from .. import _validate as v
@@ -33,7 +32,7 @@ from ..controllers._base import as_statespace
 from ..errors import LqgDesignError
 from ..loop import Loop
 from ._design import Design, _input, _noise_var, _progress, design
-from ._gain import largest_stable_gain
+from ._gain import largest_stable_gain, scan_and_refine
 from ._robust import check_og_range
 
 __all__ = ["HYBRID_GAIN_GRID", "HYBRID_LEAK", "HybridDesign", "design_hybrid"]
@@ -224,10 +223,5 @@ def _integrator_gain(pol, loop, noise_var, leak, g_max, warm):
         ctrl = integrator(g, fs=loop.fs, leak=leak)
         return float(replay_variance(ctrl, pol, loop, noise_var, start=warm)[0])
 
-    grid = g_max * np.linspace(0.02, 0.98, HYBRID_GAIN_GRID)
-    vals = np.array([cost(g) for g in grid])
-    j = int(np.argmin(vals))
-    lo, hi = grid[max(j - 1, 0)], grid[min(j + 1, grid.size - 1)]
-    res = minimize_scalar(cost, bounds=(lo, hi), method="bounded",
-                          options={"xatol": 1e-5 * g_max})
-    return (float(res.x), float(res.fun)) if res.fun <= vals[j] else (float(grid[j]), vals[j])
+    return scan_and_refine(cost, g_max * np.linspace(0.02, 0.98, HYBRID_GAIN_GRID),
+                           xatol=1e-5 * g_max)
