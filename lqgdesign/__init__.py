@@ -22,7 +22,14 @@ from .controllers import (
     lqg,
     to_rtc_form,
 )
-from .errors import DataFileError, LqgDesignError, RiccatiError, UnstableError
+from .errors import (
+    DataFileError,
+    LqgDesignError,
+    LqgDesignWarning,
+    OutlierWarning,
+    RiccatiError,
+    UnstableError,
+)
 from .loop import Loop
 from .models import DisturbanceModel, InnovationForm, Psd
 from .probes import SineProbe
@@ -34,7 +41,8 @@ __version__ = VERSION
 
 __all__ = [
     "Actuator", "DataFileError", "Design", "DisturbanceModel", "InnovationForm",
-    "KalmanPredictor", "Loop", "LqgDesignError", "Margins", "Psd", "RiccatiError",
+    "KalmanPredictor", "Loop", "LqgDesignError", "LqgDesignWarning", "Margins",
+    "OutlierWarning", "Psd", "RiccatiError",
     "RiccatiSolution", "SimulationResult", "SineProbe", "SplitSimulationResult", "SweepError",
     "Telemetry", "UnstableError", "analysis", "best_integrator_gain", "closed_loop",
     "controllers", "design", "disturbances", "from_rtc_form", "identify", "integrator",

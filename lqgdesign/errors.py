@@ -2,12 +2,16 @@
 
 Every error raised on purpose by lqgdesign derives from :class:`LqgDesignError`,
 itself a :class:`ValueError`, and its message names the offending argument and
-the allowed range.
+the allowed range. The toolbox's own warnings derive from :class:`LqgDesignWarning`, a
+:class:`UserWarning`, and each says in one line what was done.
 """
 
 from __future__ import annotations
 
-__all__ = ["DataFileError", "LqgDesignError", "RiccatiError", "UnstableError"]
+__all__ = [
+    "DataFileError", "LqgDesignError", "LqgDesignWarning", "OutlierWarning", "RiccatiError",
+    "UnstableError",
+]
 
 
 class LqgDesignError(ValueError):
@@ -24,3 +28,11 @@ class UnstableError(LqgDesignError):
 
 class DataFileError(LqgDesignError):
     """A file cannot be read as lqgdesign data (missing, corrupt, truncated, inconsistent)."""
+
+
+class LqgDesignWarning(UserWarning):
+    """Base class of every warning lqgdesign issues on purpose (one line, saying what was done)."""
+
+
+class OutlierWarning(LqgDesignWarning):
+    """Outlying samples (glitches) were found in a record and repaired before use."""

@@ -39,7 +39,7 @@ import scipy.linalg as sla
 
 from .. import _validate as v
 from .._linalg import spectral_radius
-from ..errors import LqgDesignError
+from ..errors import LqgDesignError, LqgDesignWarning
 
 #: largest condition number of the modal basis accepted
 _MAX_BASIS_COND = 1e10
@@ -49,7 +49,7 @@ __all__ = ["MAX_RADIUS", "IdentificationWarning", "StabilityCorrection", "stable
 MAX_RADIUS = 0.9999
 
 
-class IdentificationWarning(UserWarning):
+class IdentificationWarning(LqgDesignWarning):
     """An identification result was corrected (stability enforced, roots reflected)."""
 
 
