@@ -1,15 +1,21 @@
 """File plumbing shared by every stage that reads or writes files (private): atomic writes,
-suffix checks, and the checks of metadata values read back."""
+suffix checks, the checks of metadata values read back, and the readers of the toolbox's
+FITS and NPZ files with their integrity checks (FITS checksums, the SHA-256 of an NPZ's
+arrays), which turn whatever astropy or numpy report about a damaged file into one
+:class:`DataFileError` line."""
 
 from __future__ import annotations
 
 import contextlib
 import hashlib
 import os
+import re
 import stat
 import tempfile
+import warnings
 
 import numpy as np
+from astropy.io import fits
 
 from .errors import DataFileError, LqgDesignError
 
@@ -104,3 +110,156 @@ def file_sha256(path) -> str:
     except (OSError, TypeError) as exc:
         raise LqgDesignError(f"path {path!r} cannot be read for its SHA-256: {exc}") from None
     return digest.hexdigest()
+
+
+# -- reading the toolbox's files ---------------------------------------------------------------
+
+def check_verify(verify) -> bool:
+    """The ``verify`` option of a loader: ``True`` or ``False``."""
+    if not isinstance(verify, (bool, np.bool_)):
+        raise LqgDesignError(f"verify must be True or False, got {verify!r}")
+    return bool(verify)
+
+
+def one_line(text) -> str:
+    """``text`` with every run of white space (newlines included) made one space."""
+    return " ".join(str(text).split())
+
+
+@contextlib.contextmanager
+def warnings_as_errors():
+    """Inside: a warning about the data (astropy's, numpy's, a ``UserWarning`` or a
+    ``RuntimeWarning``) is raised as an exception, so that it reaches the caller as a refusal
+    instead of the user's terminal; warnings about the libraries themselves (deprecations)
+    are silenced, as they say nothing about the file."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for category in (DeprecationWarning, PendingDeprecationWarning, FutureWarning):
+            warnings.simplefilter("ignore", category)
+        yield
+
+
+def _unchecked(hint) -> str:
+    return f"{hint}(path, verify=False) reads it without the check"
+
+
+def _fits_failure(path, exc, hint) -> DataFileError:
+    """One line, in the reader's terms, for what astropy raised (or warned) on ``path``."""
+    text = str(exc)
+    sums = re.search(r"(Checksum|Datasum) verification failed for HDU \('([^']*)', \d+\)", text)
+    if sums:
+        return DataFileError(
+            f"path {path!r} fails its {sums[1].upper()} check (HDU {sums[2] or 'PRIMARY'}): "
+            f"the file was changed or damaged after it was written; {_unchecked(hint)}")
+    hdu = re.search(r"Error validating header for HDU #(\d+)", text)
+    if hdu:
+        return DataFileError(f"path {path!r} is truncated or corrupt: HDU {hdu[1]} (counted "
+                             "from 0) is incomplete or unreadable")
+    if "Missing padding" in text:
+        return DataFileError(f"path {path!r} is truncated or corrupt: a header ends before "
+                             "its 2880-byte FITS block does")
+    first = text.strip().splitlines()[0] if text.strip() else ""
+    return DataFileError(f"path {path!r} is not a readable FITS file (truncated or corrupt): "
+                         f"{type(exc).__name__}{': ' if first else ''}{one_line(first)}")
+
+
+def read_fits(path, names, *, verify, hint, check_format) -> tuple:
+    """The primary header and the data of the HDUs ``names`` of a FITS file, checked.
+
+    ``check_format(header)`` sees the primary header first (a file of another layout is
+    refused for that, not for its checksums). With ``verify``, every HDU must carry
+    ``CHECKSUM`` and ``DATASUM`` cards (the FITS checksum convention) and both must match;
+    without it they are not looked at. Anything astropy reports (a truncated or corrupt file:
+    its warnings are raised) becomes one :class:`DataFileError` line naming ``path``.
+
+    Returns
+    -------
+    (astropy.io.fits.Header, dict)
+        A copy of the primary header, and ``{name: copy of the HDU's data, or None}``.
+    """
+    try:
+        with warnings_as_errors(), fits.open(path, memmap=False, lazy_load_hdus=False,
+                                             checksum=verify) as hdul:
+            header = hdul[0].header.copy()
+            check_format(header)
+            if verify:
+                for i, hdu in enumerate(hdul):
+                    lacks = [k for k in ("CHECKSUM", "DATASUM") if k not in hdu.header]
+                    if lacks:
+                        raise DataFileError(
+                            f"path {path!r}: HDU {i} ({hdu.name}) carries no "
+                            f"{'/'.join(lacks)} card, so the file cannot be checked for "
+                            f"changes (they were removed, or another tool rewrote the file); "
+                            f"{_unchecked(hint)}")
+            found = [h.name for h in hdul]
+            data = {}
+            for name in names:
+                if name not in found:
+                    raise DataFileError(f"path {path!r}: no {name} HDU (found {found})")
+                raw = hdul[name].data
+                data[name] = None if raw is None else np.array(raw)
+    except DataFileError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - anything astropy cannot read is a bad file
+        raise _fits_failure(path, exc, hint) from None
+    return header, data
+
+
+def read_npz(path) -> dict:
+    """Every array of an ``.npz`` archive, read with ``allow_pickle=False``.
+
+    :class:`DataFileError` (one line naming ``path``) for a file that is not an archive
+    (a plain ``.npy`` included), a damaged one (zip CRC), an object array, or a member
+    that is not a NumPy array.
+    """
+    try:
+        with warnings_as_errors(), np.load(path, allow_pickle=False) as z:
+            if not isinstance(z, np.lib.npyio.NpzFile):  # pragma: no cover - np.load contract
+                raise DataFileError(f"path {path!r} is not an .npz archive")
+            arrays = {k: z[k] for k in z.files}
+    except DataFileError:
+        raise
+    except AttributeError:
+        # A plain .npy file loads as an array, which has no context manager.
+        raise DataFileError(f"path {path!r} is not an .npz archive") from None
+    except Exception as exc:  # noqa: BLE001 - anything numpy cannot read is a bad file
+        raise DataFileError(f"path {path!r} is not a readable .npz archive: "
+                            f"{type(exc).__name__}: {one_line(exc)}") from None
+    return arrays
+
+
+def array_digest(arrays) -> str:
+    """SHA-256, in hexadecimal, of named arrays (the integrity check of an NPZ file).
+
+    The digest runs over the arrays in the sorted order of their names; each contributes
+    the UTF-8 bytes of ``name``, a NUL byte, its numpy dtype string (``dtype.str``, e.g.
+    ``<f8``), a NUL byte, its shape as comma-separated integers, a NUL byte, then its data
+    in C order. A changed value, dtype, shape or name, or an added or removed array,
+    changes it.
+    """
+    digest = hashlib.sha256()
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        shape = ",".join(str(n) for n in a.shape)
+        digest.update(f"{name}\0{a.dtype.str}\0{shape}\0".encode())
+        digest.update(a.tobytes())
+    return digest.hexdigest()
+
+
+def check_digest(path, stored, arrays, *, verify, hint) -> None:
+    """Refuse ``path`` unless ``stored`` is the :func:`array_digest` of ``arrays``.
+
+    ``stored`` is None when the file carries no digest (written before NPZ files had one,
+    or by another tool): refused as well. Nothing is checked without ``verify``.
+    """
+    if not verify:
+        return
+    if stored is None:
+        raise DataFileError(
+            f"path {path!r} carries no SHA-256 of its arrays (written by an lqgdesign older "
+            f"than this check, or by another tool), so it cannot be checked for changes; "
+            f"{_unchecked(hint)}")
+    if stored != array_digest(arrays):
+        raise DataFileError(
+            f"path {path!r} fails its SHA-256 check: the file was changed or damaged after it "
+            f"was written; {_unchecked(hint)}")

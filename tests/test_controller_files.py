@@ -4,6 +4,7 @@ refusal of bad files, atomic saves."""
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 
 import control
@@ -12,6 +13,7 @@ import pytest
 from astropy.io import fits
 
 import lqgdesign as lq
+from lqgdesign._files import array_digest
 from lqgdesign.controllers import (
     CONTROLLER_FORMAT,
     from_rtc_form,
@@ -191,6 +193,22 @@ def test_inconsistent_fits_refused(tmp_path, design, change, match):
         load(path)
 
 
+def _rewrite_npz(path, arrays):
+    """Write ``arrays`` as an NPZ controller file with its SHA256 recomputed (when its header
+    is a JSON object), so that only the loader's own checks can catch the change."""
+    arrays = dict(arrays)
+    try:
+        header = json.loads(str(arrays["header"]))
+    except ValueError:
+        header = None
+    if isinstance(header, dict):
+        header.pop("SHA256", None)
+        canonical = np.array(json.dumps(header, sort_keys=True))
+        header["SHA256"] = array_digest({**arrays, "header": canonical})
+        arrays["header"] = np.array(json.dumps(header))
+    np.savez(path, **arrays)
+
+
 def test_inconsistent_npz_refused(tmp_path, design):
     path = tmp_path / "ctrl.npz"
     save(design.controller, path, design=design)
@@ -200,10 +218,10 @@ def test_inconsistent_npz_refused(tmp_path, design):
                               ("header", np.array("[1, 2]"), "JSON object"),
                               ("B1", np.zeros((3, 3)), "disagree"),
                               ("A1", np.array(["a"]), "real 2-D")):
-        np.savez(path, **(arrays | {key: value}))
+        _rewrite_npz(path, arrays | {key: value})
         with pytest.raises(DataFileError, match=match):
             load(path)
-    np.savez(path, **{k: v for k, v in arrays.items() if k != "C1"})
+    _rewrite_npz(path, {k: v for k, v in arrays.items() if k != "C1"})
     with pytest.raises(DataFileError, match="lacks C1"):
         load(path)
 

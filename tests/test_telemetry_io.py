@@ -14,6 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from lqgdesign._files import array_digest
 from lqgdesign.errors import DataFileError, LqgDesignError
 from lqgdesign.telemetry import FORMAT_NAME, FORMAT_VERSION, Telemetry
 
@@ -164,10 +165,15 @@ def _rewrite_fits(src, dst, edit):
     return dst
 
 
-def _rewrite_npz(src, dst, edit):
+def _rewrite_npz(src, dst, edit, sign=True):
+    """Copy an NPZ file, letting ``edit(arrays)`` change it; its sha256 recomputed (unless
+    ``sign`` is False) so that only the loader's own checks can catch the change."""
     with np.load(src, allow_pickle=False) as z:
         arrays = {k: z[k] for k in z.files}
     edit(arrays)
+    if sign and "sha256" in arrays:
+        arrays["sha256"] = np.array(array_digest({k: v for k, v in arrays.items()
+                                                  if k != "sha256"}))
     np.savez(dst, **arrays)
     return dst
 
@@ -317,9 +323,18 @@ NPZ_BAD = {
 @pytest.mark.parametrize("case", sorted(NPZ_BAD))
 def test_npz_bad_content_refused(tmp_path, case):
     edit, match = NPZ_BAD[case]
-    bad = _rewrite_npz(_good_file(tmp_path, ".npz"), tmp_path / "bad.npz", edit)
+    good = _good_file(tmp_path, ".npz")
+    bad = _rewrite_npz(good, tmp_path / "bad.npz", edit)
     with pytest.raises(DataFileError, match=match):
         Telemetry.load(bad)
+    # unsigned: refused by its SHA-256 by default (the layout's name and version are read
+    # first: a file of another layout is named as such), by the same check without it
+    _rewrite_npz(good, bad, edit, sign=False)
+    with pytest.raises(DataFileError, match=match if case in ("format", "version")
+                       else "SHA-256"):
+        Telemetry.load(bad)
+    with pytest.raises(DataFileError, match=match):
+        Telemetry.load(bad, verify=False)
 
 
 def test_npz_with_pickled_object_refused(tmp_path):

@@ -15,25 +15,42 @@ FITS layout (format ``lqgdesign-controller``, version 1), readable by any FITS t
 - image HDUs ``A1``, ``B1``, ``C1``: the RTC form ``s_k = A1 s_{k-1} + B1 y_k``,
   ``u_k = C1 s_k`` (:func:`lqgdesign.controllers.to_rtc_form`), float64.
 
-Every HDU carries ``CHECKSUM``/``DATASUM``, checked on reading (as for telemetry files).
+Every HDU carries ``CHECKSUM``/``DATASUM``, checked on reading (as for telemetry files): a
+changed byte, header card or matrix entry is refused, and so is a file whose checksum cards
+were removed, unless it is read with ``verify=False``.
 NPZ layout: arrays ``A1``, ``B1``, ``C1`` and one 0-d string array ``header`` holding the
 primary header's keys and values as JSON (no object arrays: read with
-``allow_pickle=False``). Writing is atomic (a temporary file, then ``os.replace``).
+``allow_pickle=False``), among them ``SHA256``: the SHA-256 of ``A1``, ``B1``, ``C1`` and of
+the header without ``SHA256`` (as the 0-d string array ``header`` holding
+``json.dumps(header, sort_keys=True)``), by the rule of ``lqgdesign._files.array_digest``,
+checked on reading the same way as the FITS checksums. Writing is atomic (a temporary
+file, then ``os.replace``).
 """
 
 from __future__ import annotations
 
 import json
-import warnings
 from dataclasses import dataclass
 from types import MappingProxyType
 
 import control
 import numpy as np
 from astropy.io import fits
-from astropy.utils.exceptions import AstropyWarning
 
-from .._files import atomic_write, existing_file, file_int, file_real, file_sha256, path_kind
+from .._files import (
+    array_digest,
+    atomic_write,
+    check_digest,
+    check_verify,
+    existing_file,
+    file_int,
+    file_real,
+    file_sha256,
+    one_line,
+    path_kind,
+    read_fits,
+    read_npz,
+)
 from .._version import VERSION
 from ..errors import DataFileError, LqgDesignError
 from ._base import controller_matrices
@@ -69,7 +86,8 @@ class ControllerFile:
     rtc : (A1, B1, C1) tuple of arrays
         The RTC matrices exactly as stored.
     header : mapping
-        Every primary-header key and value as written (design provenance included).
+        Every primary-header key and value as written (design provenance included), but
+        not the integrity cards (``CHECKSUM``, ``DATASUM``; ``SHA256`` of an NPZ).
     """
 
     controller: control.StateSpace
@@ -130,26 +148,37 @@ def save(controller, path, *, delay=None, design=None, telemetry=None) -> None:
     atomic_write(path, lambda f: writer(header, (A1, B1, C1), f))
 
 
-def load(path) -> ControllerFile:
-    """Read a controller file written by :func:`save`, checked for consistency.
+def load(path, *, verify=True) -> ControllerFile:
+    """Read a controller file written by :func:`save`, checked for integrity and consistency.
 
     Parameters
     ----------
     path : str or os.PathLike
         A ``.fits`` or ``.npz`` controller file.
+    verify : bool
+        True (default): the file must prove it is unchanged since :func:`save` wrote it:
+        every HDU of a FITS file must carry ``CHECKSUM`` and ``DATASUM`` cards that match
+        its bytes, and an NPZ file the ``SHA256`` of its matrices and header that matches
+        them; a file without them (checksum cards removed, a file rewritten by another
+        tool, an NPZ written by an lqgdesign older than this check) is refused like a
+        damaged one. False: these checks are skipped, and the values in the file, changed
+        or not, are what is returned; the other checks (layout, shapes, finite values)
+        still apply. Pass False only for a file you know was edited on purpose.
 
     Raises
     ------
     DataFileError
-        A missing, unreadable, truncated or corrupt file (checksum), another format or
-        version, a missing key, or matrices whose shapes or values disagree with the
-        header (non-finite, ``B1`` columns other than ``NMODES``, ``C1`` rows other than
-        ``NMODES`` or twice that as ``SPLIT`` says).
+        A missing, unreadable, truncated or corrupt file, a failed or missing integrity
+        check (with ``verify``), another format or version, a missing key, or matrices
+        whose shapes or values disagree with the header (non-finite, ``B1`` columns other
+        than ``NMODES``, ``C1`` rows other than ``NMODES`` or twice that as ``SPLIT``
+        says).
     LqgDesignError
-        Unknown suffix.
+        Unknown suffix, or ``verify`` not a boolean.
     """
+    verify = check_verify(verify)
     path, kind = existing_file(path, CONTROLLER_SUFFIXES)
-    header, mats = _read_fits(path) if kind == ".fits" else _read_npz(path)
+    header, mats = (_read_fits if kind == ".fits" else _read_npz)(path, verify)
     missing = [k for k in ("FS", "DELAY", "NMODES", "NSTATES", "SPLIT") if k not in header]
     if missing:
         raise DataFileError(f"path {path!r}: header lacks {', '.join(missing)}")
@@ -268,54 +297,47 @@ def _write_fits(header, mats, f) -> None:
     fits.HDUList(hdus).writeto(f, checksum=True)
 
 
-def _read_fits(path):
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("error", AstropyWarning)
-            with fits.open(path, memmap=False, lazy_load_hdus=False, checksum=True) as hdul:
-                header = {k: v for k, v in hdul[0].header.items()
-                          if k not in ("SIMPLE", "BITPIX", "NAXIS", "EXTEND", "COMMENT",
-                                       "CHECKSUM", "DATASUM", "")}
-                _check_format(path, header)
-                names = [h.name for h in hdul]
-                mats = []
-                for name in _MATRICES:
-                    if name not in names:
-                        raise DataFileError(f"path {path!r}: no {name} HDU (found {names})")
-                    mats.append(_matrix(path, name, hdul[name].data))
-    except DataFileError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - anything astropy cannot read is a bad file
-        raise DataFileError(f"path {path!r} is not a readable FITS file: "
-                            f"{type(exc).__name__}: {exc}") from None
-    return header, mats
+_CONTROLLER_LOADER = "lqgdesign.controllers.load"
+_STRUCTURAL = ("SIMPLE", "BITPIX", "NAXIS", "EXTEND", "COMMENT", "CHECKSUM", "DATASUM", "")
+
+
+def _read_fits(path, verify):
+    hdr, data = read_fits(path, _MATRICES, verify=verify, hint=_CONTROLLER_LOADER,
+                          check_format=lambda h: _check_format(path, h))
+    header = {k: v for k, v in hdr.items() if k not in _STRUCTURAL}
+    return header, [_matrix(path, name, data[name]) for name in _MATRICES]
+
+
+def _hashed(header, arrays) -> dict:
+    """What the ``SHA256`` of an NPZ controller file covers (module docstring): every array
+    of the archive, with the header as its canonical JSON, without ``SHA256`` itself."""
+    canonical = json.dumps({k: v for k, v in header.items() if k != "SHA256"}, sort_keys=True)
+    return {**{k: v for k, v in arrays.items() if k != "header"}, "header": np.array(canonical)}
 
 
 def _write_npz(header, mats, f) -> None:
-    np.savez(f, header=np.array(json.dumps(header)),
-             **{name: np.asarray(x, dtype=np.float64) for name, x in zip(_MATRICES, mats,
-                                                                        strict=True)})
+    arrays = {name: np.asarray(x, dtype=np.float64) for name, x in zip(_MATRICES, mats,
+                                                                       strict=True)}
+    header = header | {"SHA256": array_digest(_hashed(header, arrays))}
+    np.savez(f, header=np.array(json.dumps(header)), **arrays)
 
 
-def _read_npz(path):
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-    except AttributeError:
-        raise DataFileError(f"path {path!r} is not an .npz archive") from None
-    except Exception as exc:  # noqa: BLE001 - anything numpy cannot read is a bad file
-        raise DataFileError(f"path {path!r} is not a readable .npz archive: "
-                            f"{type(exc).__name__}: {exc}") from None
+def _read_npz(path, verify):
+    arrays = read_npz(path)
     missing = [k for k in ("header", *_MATRICES) if k not in arrays]
     if missing:
         raise DataFileError(f"path {path!r}: archive lacks {', '.join(missing)}")
     try:
         header = json.loads(str(arrays["header"].item()))
     except (ValueError, TypeError) as exc:
-        raise DataFileError(f"path {path!r}: header is not valid JSON: {exc}") from None
+        raise DataFileError(f"path {path!r}: header is not valid JSON: {one_line(exc)}") \
+            from None
     if not isinstance(header, dict):
         raise DataFileError(f"path {path!r}: header must be a JSON object")
     _check_format(path, header)
+    stored = header.pop("SHA256", None)
+    check_digest(path, stored if stored is None or isinstance(stored, str) else "",
+                 _hashed(header, arrays), verify=verify, hint=_CONTROLLER_LOADER)
     return header, [_matrix(path, name, arrays[name]) for name in _MATRICES]
 
 

@@ -19,12 +19,14 @@ which is ``d_{k-delay+1} + w_k / og`` when ``og_est == og``.
 
 from __future__ import annotations
 
+import os
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
 from .. import _validate as v
-from .._files import existing_file
+from .._files import existing_file, one_line
 from .._simulate import SimulationResult
 from ..errors import DataFileError, LqgDesignError
 from ..loop import Loop, require_loop
@@ -248,15 +250,31 @@ class Telemetry:
         save_telemetry(self, path)
 
     @classmethod
-    def load(cls, path) -> Telemetry:
+    def load(cls, path, *, verify=True) -> Telemetry:
         """Read a file written by :meth:`save` (:func:`load_telemetry`).
 
         Parameters
         ----------
         path : str or os.PathLike
             A ``.fits`` or ``.npz`` telemetry file.
+        verify : bool
+            True (default): the file must prove it is unchanged since it was written: every
+            HDU of a FITS file must carry ``CHECKSUM`` and ``DATASUM`` cards that match its
+            bytes, and an NPZ file the ``sha256`` of its arrays that matches them; a file
+            without them (checksum cards removed, a file rewritten by another tool, an NPZ
+            written by an lqgdesign older than this check) is refused like a damaged one.
+            False: these checks are skipped, and the samples and header values in the file,
+            changed or not, are what is returned; the other checks (layout, shapes, finite
+            samples, metadata ranges) still apply. Pass False only for a file you know was
+            edited on purpose.
+
+        Raises
+        ------
+        DataFileError
+            As :func:`load_telemetry`: a missing, damaged or inconsistent file, or one
+            that fails or lacks its integrity check (with ``verify``).
         """
-        return load_telemetry(path)
+        return load_telemetry(path, verify=verify)
 
 
 def save_telemetry(telemetry: Telemetry, path) -> None:
@@ -283,27 +301,39 @@ def save_telemetry(telemetry: Telemetry, path) -> None:
                         ("measurements", "commands", "fs", "delay", "og_est", "units")})
 
 
-def load_telemetry(path) -> Telemetry:
-    """Read a telemetry file written by :func:`save_telemetry` (or by any tool, same layout).
+def load_telemetry(path, *, verify=True) -> Telemetry:
+    """Read a telemetry file written by :func:`save_telemetry` (or by any tool, same layout,
+    checksums included).
 
     Parameters
     ----------
     path : str or os.PathLike
         A ``.fits`` or ``.npz`` telemetry file.
+    verify : bool
+        True (default): the file must prove it is unchanged since it was written: every
+        HDU of a FITS file must carry ``CHECKSUM`` and ``DATASUM`` cards that match its
+        bytes, and an NPZ file the ``sha256`` of its arrays that matches them; a file
+        without them (checksum cards removed, a file rewritten by another tool, an NPZ
+        written by an lqgdesign older than this check) is refused like a damaged one.
+        False: these checks are skipped, and the samples and header values in the file,
+        changed or not, are what is returned; the other checks (layout, shapes, finite
+        samples, metadata ranges) still apply. Pass False only for a file you know was
+        edited on purpose.
 
     Raises
     ------
     DataFileError
-        The file is missing, unreadable, truncated or corrupt, lacks a key, or
-        holds wrong shapes, non-finite samples or out-of-range metadata.
+        The file is missing, unreadable, truncated or corrupt, fails or lacks its
+        integrity check (with ``verify``), lacks a key, or holds wrong shapes,
+        non-finite samples or out-of-range metadata.
     LqgDesignError
-        Unknown suffix.
+        Unknown suffix, or ``verify`` not a boolean.
     """
-    fields = read_fields(path)
+    fields = read_fields(path, verify=verify)
     try:
         return Telemetry(**fields)
     except LqgDesignError as exc:
-        raise DataFileError(f"path {path!r}: {exc}") from None
+        raise DataFileError(f"path {os.fsdecode(path)!r}: {exc}") from None
 
 
 #: suffixes of the plain arrays :func:`load_plain_telemetry` reads
@@ -334,20 +364,36 @@ def load_plain_telemetry(path, *, fs, delay, og_est=1.0, units: str = "mas") -> 
     Raises
     ------
     DataFileError
-        A missing or unreadable file, or an array that is not 2-D with an even number
-        of columns, or holds non-finite samples.
+        A missing or unreadable file, an empty one (no rows, e.g. a ``.csv`` of comment
+        lines only), or an array that is not 2-D with an even number of columns, or holds
+        non-finite samples.
     LqgDesignError
         Unknown suffix, bad ``fs``, ``delay``, ``og_est`` or ``units``, or a record of
         ``delay`` frames or fewer.
     """
     path, kind = existing_file(path, PLAIN_SUFFIXES)
     try:
-        data = (np.load(path, allow_pickle=False) if kind == ".npy"
-                else np.loadtxt(path, delimiter=",", comments="#", ndmin=2))
+        with warnings.catch_warnings(record=True) as caught:
+            # numpy warns (UserWarning) on a .csv with no data and returns an empty array:
+            # that is refused below, in the toolbox's words, instead of reaching the user
+            warnings.simplefilter("always")
+            data = (np.load(path, allow_pickle=False) if kind == ".npy"
+                    else np.loadtxt(path, delimiter=",", comments="#", ndmin=2))
     except Exception as exc:  # noqa: BLE001 - anything numpy cannot read is a bad file
         raise DataFileError(f"path {path!r} is not a readable {kind} array: "
-                            f"{type(exc).__name__}: {exc}") from None
+                            f"{type(exc).__name__}: {one_line(exc)}") from None
+    if isinstance(data, np.lib.npyio.NpzFile):
+        data.close()
+        raise DataFileError(f"path {path!r} is an .npz archive, not a .npy array")
     data = np.asarray(data)
+    if data.size == 0:
+        raise DataFileError(f"path {path!r} holds no samples (shape {data.shape}): an empty "
+                            "file, or only comment lines")
+    about_data = [w for w in caught if not issubclass(
+        w.category, (DeprecationWarning, PendingDeprecationWarning, FutureWarning))]
+    if about_data:
+        raise DataFileError(f"path {path!r} is not a readable {kind} array: "
+                            f"{about_data[0].category.__name__}: {one_line(about_data[0].message)}")
     if data.dtype.kind not in "biuf" or data.ndim != 2 or data.shape[1] % 2 or \
             data.shape[1] == 0:
         raise DataFileError(f"path {path!r} must hold a real 2-D array with 2 n_modes columns "

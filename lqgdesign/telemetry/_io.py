@@ -12,13 +12,18 @@ FITS layout (format ``lqgdesign-telemetry``, version 1), readable by any FITS to
 
 Every HDU carries ``CHECKSUM``/``DATASUM`` (the FITS checksum convention of
 R. Seaman, W. Pence and A. Rots, part of the FITS standard since version 4.0),
-checked on reading, so a flipped byte is refused rather than read as data; a cut
-file fails astropy's size checks (its warnings are turned into errors). Modes past
-999 use HIERARCH keys ``OGEST1000``, ... (a FITS keyword has at most 8 characters).
+checked on reading, so a flipped byte or an edited header card is refused rather than
+read as data, and a file whose checksum cards were removed is refused too (unless read
+with ``verify=False``); a cut file fails astropy's size checks (its warnings are turned
+into errors). Modes past 999 use HIERARCH keys ``OGEST1000``, ... (a FITS keyword has at
+most 8 characters).
 
 NPZ layout: arrays ``measurements``, ``commands`` and 0-d metadata arrays
 ``format``, ``version``, ``fs``, ``delay``, ``units``, ``n_modes``, with
-``og_est`` (n_modes,); no object arrays (read with ``allow_pickle=False``).
+``og_est`` (n_modes,), and ``sha256``, a 0-d string: the SHA-256 of all the other
+arrays (names, dtypes, shapes and data; the rule is that of
+``lqgdesign._files.array_digest``), checked on reading the same way as the FITS
+checksums; no object arrays (read with ``allow_pickle=False``).
 
 Writing goes to a temporary file in the target's folder, then ``os.replace``:
 a failed save leaves no partial file (and an existing file untouched).
@@ -26,14 +31,24 @@ a failed save leaves no partial file (and an existing file untouched).
 
 from __future__ import annotations
 
-import warnings
 from types import SimpleNamespace
 
 import numpy as np
 from astropy.io import fits
-from astropy.utils.exceptions import AstropyWarning
 
-from .._files import atomic_write, existing_file, file_int, file_real, file_str, path_kind
+from .._files import (
+    array_digest,
+    atomic_write,
+    check_digest,
+    check_verify,
+    existing_file,
+    file_int,
+    file_real,
+    file_str,
+    path_kind,
+    read_fits,
+    read_npz,
+)
 from ..errors import DataFileError, LqgDesignError
 
 # read_fields and write_fields are the container's plumbing, not public
@@ -72,13 +87,16 @@ def write_fields(path, fields) -> None:
     atomic_write(path, lambda f: writer(tel, f))
 
 
-def read_fields(path) -> dict:
+def read_fields(path, *, verify=True) -> dict:
     """Read the telemetry fields of a file in either layout, checked for consistency.
 
     Parameters
     ----------
     path : str or os.PathLike
         A ``.fits`` or ``.npz`` file in the layout of the module docstring.
+    verify : bool
+        Check the file's integrity (FITS checksums, the NPZ SHA-256), refusing a file
+        without them (default); False reads the values as they are.
 
     Returns
     -------
@@ -88,13 +106,14 @@ def read_fields(path) -> dict:
     Raises
     ------
     DataFileError
-        The file is missing, unreadable, truncated or corrupt, lacks a key, or
-        holds wrong shapes.
+        The file is missing, unreadable, truncated or corrupt, fails or lacks its
+        integrity check (with ``verify``), lacks a key, or holds wrong shapes.
     LqgDesignError
-        Unknown suffix.
+        Unknown suffix, or ``verify`` not a boolean.
     """
+    verify = check_verify(verify)
     path, kind = existing_file(path, SUFFIXES)
-    fields = _read_fits(path) if kind == ".fits" else _read_npz(path)
+    fields = (_read_fits if kind == ".fits" else _read_npz)(path, verify)
     y, u = fields.pop("measurements"), fields.pop("commands")
     n_modes = fields.pop("n_modes")
     n_steps = fields.pop("n_steps", y.shape[0])
@@ -144,28 +163,20 @@ def _check_exact(hdr: fits.Header, tel) -> None:
                                  "(use .npz, or a value with fewer digits)")
 
 
-def _read_fits(path: str) -> dict:
-    try:
-        # Astropy reports a cut file or a checksum mismatch as a warning: make it an error.
-        with warnings.catch_warnings():
-            warnings.simplefilter("error", AstropyWarning)
-            with fits.open(path, memmap=False, lazy_load_hdus=False, checksum=True) as hdul:
-                hdr = hdul[0].header.copy()
-                names = [h.name for h in hdul]
-                arrays = {}
-                for name in ("MEASUREMENTS", "COMMANDS"):
-                    if name not in names:
-                        raise DataFileError(f"path {path!r}: no {name} HDU (found {names})")
-                    data = hdul[name].data
-                    if data is None or data.dtype.kind not in "biuf":
-                        raise DataFileError(f"path {path!r}: HDU {name} holds no real array")
-                    arrays[name.lower()] = np.array(data, dtype=np.float64)
-    except DataFileError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - anything astropy cannot read is a bad file
-        raise DataFileError(f"path {path!r} is not a readable FITS file: "
-                            f"{type(exc).__name__}: {exc}") from None
-    _check_format(path, hdr.get("LQGFMT"), hdr.get("LQGVER"), "LQGFMT", "LQGVER")
+_TELEMETRY_LOADER = "Telemetry.load"
+
+
+def _read_fits(path: str, verify: bool) -> dict:
+    def check_format(hdr):
+        _check_format(path, hdr.get("LQGFMT"), hdr.get("LQGVER"), "LQGFMT", "LQGVER")
+
+    hdr, data = read_fits(path, ("MEASUREMENTS", "COMMANDS"), verify=verify, hint=_TELEMETRY_LOADER,
+                          check_format=check_format)
+    arrays = {}
+    for name, x in data.items():
+        if x is None or x.dtype.kind not in "biuf":
+            raise DataFileError(f"path {path!r}: HDU {name} holds no real array")
+        arrays[name.lower()] = np.array(x, dtype=np.float64)
     missing = [k for k in ("FS", "DELAY", "NSTEPS", "NMODES", "UNITS") if k not in hdr]
     if missing:
         raise DataFileError(f"path {path!r}: header lacks {', '.join(missing)}")
@@ -185,26 +196,16 @@ def _read_fits(path: str) -> dict:
 # -- NPZ ----------------------------------------------------------------------------------
 
 def _write_npz(tel, f) -> None:
-    np.savez(f, format=np.array(FORMAT_NAME), version=np.array(FORMAT_VERSION),
-             measurements=tel.measurements, commands=tel.commands, fs=np.array(tel.fs),
-             delay=np.array(tel.delay), og_est=tel.og_est, units=np.array(tel.units),
-             n_modes=np.array(tel.n_modes))
+    arrays = {"format": np.array(FORMAT_NAME), "version": np.array(FORMAT_VERSION),
+              "measurements": np.asarray(tel.measurements), "commands": np.asarray(tel.commands),
+              "fs": np.array(tel.fs), "delay": np.array(tel.delay),
+              "og_est": np.asarray(tel.og_est), "units": np.array(tel.units),
+              "n_modes": np.array(tel.n_modes)}
+    np.savez(f, **arrays, sha256=np.array(array_digest(arrays)))
 
 
-def _read_npz(path: str) -> dict:
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            if not isinstance(z, np.lib.npyio.NpzFile):  # pragma: no cover - np.load contract
-                raise DataFileError(f"path {path!r} is not an .npz archive")
-            arrays = {k: z[k] for k in z.files}
-    except DataFileError:
-        raise
-    except AttributeError:
-        # A plain .npy file loads as an array, which has no context manager.
-        raise DataFileError(f"path {path!r} is not an .npz archive") from None
-    except Exception as exc:  # noqa: BLE001 - anything numpy cannot read is a bad file
-        raise DataFileError(f"path {path!r} is not a readable .npz archive: "
-                            f"{type(exc).__name__}: {exc}") from None
+def _read_npz(path: str, verify: bool) -> dict:
+    arrays = read_npz(path)
     missing = [k for k in _NPZ_KEYS if k not in arrays]
     if missing:
         raise DataFileError(f"path {path!r}: archive lacks {', '.join(missing)}")
@@ -216,6 +217,10 @@ def _read_npz(path: str) -> dict:
         return a.item()
 
     _check_format(path, scalar("format"), scalar("version"), "format", "version")
+    stored = arrays.pop("sha256", None)
+    if stored is not None:
+        stored = stored.item() if stored.ndim == 0 and stored.dtype.kind == "U" else ""
+    check_digest(path, stored, arrays, verify=verify, hint=_TELEMETRY_LOADER)
     data = {}
     for key in ("measurements", "commands"):
         if arrays[key].dtype.kind not in "biuf":
