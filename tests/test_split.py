@@ -68,6 +68,74 @@ def test_filter_state_space_is_the_difference_equation():
     np.testing.assert_allclose(lsim(F.A, F.B, F.C, F.D, u[:, None])[:, 0], z[2:], atol=1e-12)
 
 
+EPS = np.finfo(float).eps
+MIN_CUTOFF = 1e-7          # the smallest accepted cut-off over fs (controllers._split)
+
+
+@pytest.mark.parametrize("fs", [500.0, 3000.0])
+@pytest.mark.parametrize("damping", [0.3, 1 / math.sqrt(2), 2.0])
+def test_filter_contract_holds_down_to_the_smallest_cutoff(fs, damping):
+    # issue 16 item 8: at 1e-6 Hz and 500 Hz the DC gain was 1.55 and |F(fc)| 0.738. In the
+    # delta form, A - I has entries of order h = 2 pi cutoff / fs stored to an absolute
+    # rounding eps, so DC gain and |F(cutoff)| are exact to about eps / h (measured: at most
+    # 0.5 eps / h below 1e-3 fs). The floor is Brent's tolerance on log w_n (xtol + rtol
+    # |log w_n| < 2e-13 at these rates, and |F| moves by at most that). The companion (alpha)
+    # form lost eps / h^2: 9e-7 on the DC gain at 1e-3 Hz, 500 Hz.
+    for cutoff in np.geomspace(MIN_CUTOFF * fs, 0.45 * fs, 23):
+        f = split_filter(cutoff, fs=fs, damping=damping)
+        tol = 2e-13 + 2 * EPS * fs / (2 * np.pi * cutoff)
+        assert abs(abs(f.lowpass(1.0)) - 1.0) <= tol, cutoff
+        assert abs(abs(f.lowpass(_z(cutoff, fs))) * math.sqrt(2) - 1.0) <= tol, cutoff
+        if 4 * cutoff < fs / 2:
+            assert abs(f.lowpass(_z(4 * cutoff, fs))) < 1 / math.sqrt(2)
+
+
+def test_filter_refuses_a_cutoff_below_the_smallest():
+    for fs in (500.0, 3000.0):
+        low = MIN_CUTOFF * fs
+        split_filter(low, fs=fs)                               # the edge is accepted
+        for cutoff in (low * (1 - 1e-9), 1e-6 * low, 1e-9):
+            with pytest.raises(lq.LqgDesignError, match=r"^cutoff must be in \[1e-07 fs, fs/2\)"):
+                split_filter(cutoff, fs=fs)
+    with pytest.raises(lq.LqgDesignError, match=r"\[5e-05, 250\) Hz, got 1e-06"):
+        split_filter(1e-6, fs=500.0)
+
+
+@pytest.mark.parametrize("ratio", [MIN_CUTOFF, 1e-5, 1e-3])
+def test_split_neighbours_at_low_cutoffs(ratio):
+    # with_split (plain and compensated) and the split RTC form against C(z) F(z) and
+    # C(z) (1 - G F(z)) evaluated factor by factor, from DC to past the cut-off; the
+    # composition adds a few roundings to the filter's own eps / h (test above)
+    cutoff = ratio * FS
+    split = split_filter(cutoff, fs=FS)
+    tol = 1e-12 + 4 * EPS * FS / (2 * np.pi * cutoff)
+    mirror = lq.Actuator(8.0)
+    freqs = np.array([0.0, 1e-3 * cutoff, cutoff, 10 * cutoff, 100.0])
+    z = _z(freqs)
+    for ctrl in (lq.integrator(0.4, fs=FS, leak=0.999), _lqg()):
+        C = _response(ctrl, freqs)[0, 0]
+        F = _response(split.lowpass, freqs)[0, 0]
+        G = mirror.response(freqs, fs=FS)
+        H = _response(with_split(ctrl, split), freqs)[:, 0]
+        np.testing.assert_allclose(H[0], C * F, rtol=tol)
+        np.testing.assert_allclose(H[1], C * (1 - F), rtol=0, atol=tol * np.max(np.abs(C)))
+        Hc = _response(with_split(ctrl, split, compensate=mirror), freqs)[:, 0]
+        np.testing.assert_allclose(Hc[1], C * (1 - G * F), rtol=0, atol=tol * np.max(np.abs(C)))
+        # the RTC recursion S_k = A3 S_{k-1} + B3 y_k: H(z) = C3 (I - A3 / z)^-1 B3
+        A3, B3, C3 = split_rtc_form(*to_rtc_form(ctrl), split)
+        Hr = np.array([(C3 @ np.linalg.solve(np.eye(A3.shape[0]) - A3 / zk, B3))[:, 0]
+                       for zk in z]).T
+        np.testing.assert_allclose(Hr[0], C * F, rtol=tol)
+        np.testing.assert_allclose(Hr[1], C * (1 - F), rtol=0, atol=tol * np.max(np.abs(C)))
+    # the two-actuator loop with ideal mirrors is still the unsplit loop (to the Stein
+    # solvers' rounding, as at 10 Hz)
+    ctrl, model = _lqg(), _model()
+    want = lq.residual_variance(ctrl, model, LOOP, 1.0)[0]
+    got = lq.analysis.split_analysis(with_split(ctrl, split), model, LOOP, 1.0,
+                                     slow=IDEAL, fast=IDEAL)
+    assert got.residual_variance[0] == pytest.approx(want, rel=1e-9)
+
+
 @pytest.mark.parametrize("kwargs, match", [
     ({"cutoff": 0.0}, "cutoff"), ({"cutoff": -1.0}, "cutoff"), ({"cutoff": 250.0}, "cutoff"),
     ({"cutoff": 300.0}, "cutoff"), ({"cutoff": 10.0, "damping": 0.0}, "damping"),

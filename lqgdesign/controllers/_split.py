@@ -11,6 +11,30 @@ Split filter
     Per mode the slow mirror receives ``u_slow = z_k = F u`` and the fast one
     ``u_fast = u_k - z_k``, so ``u_slow + u_fast = u`` exactly.
 
+Conditioning at low cut-offs: the delta form
+    The ``alpha`` grow like ``(fs / (2 pi cutoff))^2`` and cancel to 1 in their sum, so a
+    recursion on them (or the companion realisation ``[z_{k-1}, z_{k-2}]``) loses about
+    ``2 log10(fs / (2 pi cutoff))`` digits: the DC gain is off by ``1e-4`` at 1e-4 Hz and 500
+    Hz, and meaningless below. With ``e_i = p_i - 1 = expm1(s_i / fs)`` (exact to rounding)
+    the same filter is written in the difference ``Delta = 1 - z^-1``::
+
+        F(z) = e_1 e_2 / ((1 - p_1 z^-1) (1 - p_2 z^-1)),
+        1 - p_i e^{-j theta} = -expm1(s_i / fs - j theta),
+
+    which is what the cut-off is solved on, and it is realised on the states
+    ``x_k = [z_{k-1}, (z_{k-1} - z_{k-2}) / h]``, ``h = sqrt(e_1 e_2 / (p_1 p_2))``::
+
+        A = [[1 - e_1 e_2, g], [-g, p_1 p_2]],   B = [e_1 e_2; g],   g = sqrt(e_1 e_2 p_1 p_2),
+        z_k = A[0] x_k + B[0] u_k,
+
+    whose ``A - I`` has entries of order ``h`` (``~ 2 pi cutoff / fs``) and a condition of
+    order 1 at that scale: the DC gain and ``|F|`` at the cut-off lose only about
+    ``log10(fs / (2 pi cutoff))`` digits (the rounding of the entries of ``A`` near 1;
+    measured, at most ``0.5 eps fs / (2 pi cutoff)``, on a log grid of cut-offs in
+    ``tests/test_split.py``). The filter is accepted for ``cutoff >= 1e-7 fs`` (5e-5 Hz at
+    500 Hz, a time constant of an hour), where that error is under 2e-10; lower cut-offs
+    are refused.
+
 Compensated split
     With a model ``G_s`` of the slow actuator, ``u_fast = u - G_s F u``: the fast path also
     supplies what the slow mirror lags behind, and the total correction
@@ -19,19 +43,22 @@ Compensated split
 
 Composition in RTC form (``split_rtc_form``)
     With the controller ``s_k = A1 s_{k-1} + B1 y_k``, ``u_k = C1 s_k`` and the filter state
-    ``x_F,k = [z_k, z_{k-1}, u_k]`` per mode, the state ``[s_k; x_F,k]`` obeys::
+    ``x_F,k = [z_k, (z_k - z_{k-1}) / h, u_k]`` per mode (the delta-form state one frame on),
+    the state ``[s_k; x_F,k]`` obeys, with ``u_k = C1 A1 s_{k-1} + C1 B1 y_k``::
 
-        z_k = (C1 A1 s_{k-1} + C1 B1 y_k - alpha1 z_{k-1} - alpha2 z_{k-2}) / alpha0
+        [z_k; (z_k - z_{k-1}) / h] = A [z_{k-1}; (z_{k-1} - z_{k-2}) / h] + B u_k
 
         A3 = [[A1,           0  ],      B3 = [[B1          ],
               [P C1 A1,      A_F]],           [P C1 B1     ]],
         C3 = outputs [z_k; u_k - z_k] per mode,
 
-    with per mode ``P = [1/alpha0; 0; 1]`` (where ``u_k`` enters ``x_F``) and
-    ``A_F = [[-alpha1/alpha0, -alpha2/alpha0, 0], [1, 0, 0], [0, 0, 0]]``. Two remarks on
-    the form printed in the source of the method: its ``-alpha1, -alpha2`` hold only for
-    ``alpha0 = 1``, and the composed input matrix has one column per mode (the controller
-    has one input per mode), not two.
+    with per mode ``P = [B; 1]`` (where ``u_k`` enters ``x_F``) and
+    ``A_F = [[A, 0], [0, 0]]``. The form printed in the source of the method runs the same
+    composition on ``x_F,k = [z_k, z_{k-1}, u_k]`` with ``P = [1/alpha0; 0; 1]`` and
+    ``A_F = [[-alpha1/alpha0, -alpha2/alpha0, 0], [1, 0, 0], [0, 0, 0]]``; it is the same
+    filter, with the conditioning of the ``alpha`` above. Two remarks on that form: its
+    ``-alpha1, -alpha2`` hold only for ``alpha0 = 1``, and the composed input matrix has
+    one column per mode (the controller has one input per mode), not two.
 """
 
 from __future__ import annotations
@@ -52,6 +79,11 @@ from ._base import as_statespace, controller_matrices, series_matrices
 __all__ = ["SplitFilter", "split_filter", "split_rtc_form", "with_split"]
 
 
+#: The smallest accepted cut-off, as a fraction of ``fs`` (module docstring: there the
+#: rounding of the delta-form realisation is under 2e-10 on the DC gain and ``|F(cutoff)|``).
+_MIN_CUTOFF = 1e-7
+
+
 @dataclass(frozen=True, eq=False)
 class SplitFilter:
     """The split filter of :func:`split_filter`.
@@ -59,7 +91,8 @@ class SplitFilter:
     Attributes
     ----------
     alpha : (3,) array
-        ``(alpha0, alpha1, alpha2)``, summing to 1 (unit DC gain).
+        ``(alpha0, alpha1, alpha2)``, summing to 1 (unit DC gain) up to the rounding of
+        entries of order ``(fs / (2 pi cutoff))^2`` (module docstring).
     cutoff : float
         -3 dB frequency in Hz.
     damping : float
@@ -67,7 +100,8 @@ class SplitFilter:
     fs : float
         Frame rate in Hz.
     lowpass : control.StateSpace
-        ``F(z)`` from ``u`` to ``z`` (states ``[z_{k-1}, z_{k-2}]``).
+        ``F(z)`` from ``u`` to ``z``, in delta form (states ``[z_{k-1}, (z_{k-1} -
+        z_{k-2}) / h]``, module docstring).
     """
 
     alpha: np.ndarray
@@ -83,7 +117,8 @@ def split_filter(cutoff, *, fs, damping: float = 1 / math.sqrt(2)) -> SplitFilte
     Parameters
     ----------
     cutoff : float
-        -3 dB frequency in Hz, in (0, fs/2).
+        -3 dB frequency in Hz, in ``[1e-7 fs, fs/2)`` (the filter's rounding grows like
+        ``eps fs / cutoff``; see the module docstring).
     fs : float
         Frame rate in Hz (> 0).
     damping : float
@@ -102,14 +137,16 @@ def split_filter(cutoff, *, fs, damping: float = 1 / math.sqrt(2)) -> SplitFilte
     """
     fs = v.positive("fs", fs)
     fc = v.positive("cutoff", cutoff)
-    if fc >= fs / 2:
-        raise LqgDesignError(f"cutoff must be in (0, fs/2) = (0, {fs / 2:g}) Hz, got {fc:g}")
+    if not _MIN_CUTOFF * fs <= fc < fs / 2:
+        raise LqgDesignError(f"cutoff must be in [{_MIN_CUTOFF:g} fs, fs/2) = "
+                             f"[{_MIN_CUTOFF * fs:g}, {fs / 2:g}) Hz, got {fc:g}")
     zeta = v.positive("damping", damping)
-    zc = np.exp(2j * np.pi * fc / fs)
+    theta = 2 * math.pi * fc / fs
 
-    def excess(log_wn):                       # |F(e^{j w_c})|^2 - 1/2
-        a = _alpha(math.exp(log_wn), zeta, fs)
-        return 1.0 / abs(a[0] + a[1] / zc + a[2] / zc**2) ** 2 - 0.5
+    def excess(log_wn):                       # |F(e^{j theta})|^2 - 1/2, in delta form
+        s = _poles(math.exp(log_wn), zeta, fs)
+        e = np.expm1(s)
+        return abs(np.prod(e) / np.prod(np.expm1(s - 1j * theta))) ** 2 - 0.5
 
     lo = math.log(2 * math.pi * fc * 1e-3)
     # the continuous poles stay within the Nyquist strip: w_n sqrt(1 - zeta^2) < pi fs
@@ -123,22 +160,30 @@ def split_filter(cutoff, *, fs, damping: float = 1 / math.sqrt(2)) -> SplitFilte
             f"of damping {zeta:g} at fs = {fs:g} Hz: choose a lower cutoff")
     i = up[0]
     wn = math.exp(so.brentq(excess, grid[i], grid[i + 1], xtol=1e-14, rtol=1e-14))
-    alpha = _alpha(wn, zeta, fs)
-    a0, a1, a2 = alpha
-    lowpass = control.ss([[-a1 / a0, -a2 / a0], [1.0, 0.0]], [[1.0 / a0], [0.0]],
-                         [[-a1 / a0, -a2 / a0]], [[1.0 / a0]], 1.0 / fs,
-                         inputs=["u"], outputs=["z"], name="split_lowpass")
+    s = _poles(wn, zeta, fs)
+    e = np.expm1(s)
+    ee = float(np.real(e[0] * e[1]))                 # (1 - p1)(1 - p2) > 0
+    pp = math.exp(float(np.real(s[0] + s[1])))       # p1 p2
+    # alpha = [1, -(p1 + p2), p1 p2] / ((1 - p1)(1 - p2)), with p1 + p2 = 2 + e1 + e2
+    alpha = np.array([1.0, -(2.0 + float(np.real(e[0] + e[1]))), pp]) / ee
+    g = math.sqrt(ee * pp)
+    A = np.array([[1.0 - ee, g], [-g, pp]])
+    B = np.array([[ee], [g]])
+    lowpass = control.ss(A, B, A[:1], B[:1], 1.0 / fs, inputs=["u"], outputs=["z"],
+                         name="split_lowpass")
     alpha.setflags(write=False)
     return SplitFilter(alpha, fc, zeta, fs, lowpass)
 
 
-def _alpha(wn, zeta, fs):
-    """``alpha`` of the filter whose poles are ``exp(s / fs)``, s the prototype's poles."""
-    s = np.roots([1.0, 2 * zeta * wn, wn * wn]).astype(complex)
-    p = np.exp(s / fs)
-    c = np.real(np.array([1.0, -(p[0] + p[1]), p[0] * p[1]]))
-    # sum(c) = (1 - p1)(1 - p2), with expm1: no cancellation at low cut-offs
-    return c / np.real(np.expm1(s[0] / fs) * np.expm1(s[1] / fs))
+def _poles(wn, zeta, fs):
+    """The prototype's poles over ``fs``, roots of ``s^2 + 2 zeta w_n s + w_n^2``, each to
+    rounding (the small real root from the product of the two, not by cancellation)."""
+    w = wn / fs
+    if zeta < 1:
+        s1 = complex(-zeta * w, w * math.sqrt(1 - zeta * zeta))
+        return np.array([s1, s1.conjugate()])
+    big = -w * (zeta + math.sqrt(zeta * zeta - 1))
+    return np.array([big, w * w / big], dtype=complex)
 
 
 def _require_split(split) -> SplitFilter:
@@ -198,8 +243,8 @@ def split_rtc_form(A1, B1, C1, split):
     """The RTC form ``(A3, B3, C3)`` of a controller's RTC form followed by the split.
 
     ``S_k = A3 S_{k-1} + B3 y_k``, ``[u_slow; u_fast] = C3 S_k`` (outputs per mode as in
-    :func:`with_split`), with ``S_k = [s_k; x_F,k]`` and ``x_F,k = [z_k, z_{k-1}, u_k]``
-    per mode (the module docstring gives the blocks).
+    :func:`with_split`), with ``S_k = [s_k; x_F,k]`` and ``x_F,k = [z_k, (z_k - z_{k-1}) / h,
+    u_k]`` per mode, the delta form of the filter (the module docstring gives the blocks).
 
     Parameters
     ----------
@@ -220,10 +265,11 @@ def split_rtc_form(A1, B1, C1, split):
             f"A1 must be square, B1 (n, m) and C1 (m, n) with n = {n}: got {A1.shape}, "
             f"{B1.shape}, {C1.shape}")
     m = C1.shape[0]
-    a0, a1, a2 = split.alpha
-    P = np.kron(np.eye(m), np.array([[1.0 / a0], [0.0], [1.0]]))          # (3m, m)
-    AF = np.kron(np.eye(m), np.array([[-a1 / a0, -a2 / a0, 0.0], [1.0, 0.0, 0.0],
-                                      [0.0, 0.0, 0.0]]))
+    # per mode, the delta-form filter one frame on: [z_k; (z_k - z_{k-1}) / h] = A x + B u_k
+    Af = np.asarray(split.lowpass.A, dtype=float)
+    Bf = np.asarray(split.lowpass.B, dtype=float).reshape(2, 1)
+    P = np.kron(np.eye(m), np.vstack([Bf, [[1.0]]]))                       # (3m, m)
+    AF = np.kron(np.eye(m), sla.block_diag(Af, 0.0))
     A3 = np.block([[A1, np.zeros((n, 3 * m))], [P @ C1 @ A1, AF]])
     B3 = np.vstack([B1, P @ C1 @ B1])
     C3 = np.hstack([np.zeros((2 * m, n)),
