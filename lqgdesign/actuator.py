@@ -7,6 +7,18 @@ bandwidth ``f_b``:
 * second order: ``H(s) = w_n^2 / (s^2 + 2 zeta w_n s + w_n^2)`` with
   ``w_n = w_b / sqrt(x)``, ``x = 1 - 2 zeta^2 + sqrt((1 - 2 zeta^2)^2 + 1)``
   (the root of ``|H(j w_b)|^2 = 1/2``; ``x = 1`` at ``zeta = 1/sqrt(2)``).
+  For ``zeta >= 1`` the two poles are real, ``-p_1`` and ``-p_2 = -p_1 / r``, and the model
+  is the cascade of two first-order lags ``p_1 p_2 / ((s + p_1)(s + p_2))``: with
+  ``r = (zeta - sqrt(zeta^2 - 1))^2`` and ``u = (w_b / p_1)^2``, ``|H(j w_b)|^2 = 1/2``
+  reads ``(1 + u)(1 + r^2 u) = 2``, so ``u = 2 / (1 + r^2 + sqrt((1 + r^2)^2 + 4 r^2))``
+  (the stable root). Its ZOH
+  equivalent is written in closed form (``a_i = exp(-p_i T)``, ``d = (p_2 - p_1) T``,
+  ``c = p_1 T a_1 (1 - exp(-d)) / d``; slow state first)::
+
+      Phi = [[a_1, c], [0, a_2]],   Gamma = [1 - a_1 - c, 1 - a_2]^T,
+
+  which cancels nowhere, however large ``zeta``: as ``zeta -> inf`` the fast pole
+  leaves (``p_2 T ~ 4 zeta^2 w_b T``) and the model tends to the first-order one.
 
 In the loop the command ``u_k``, computed at the end of frame ``k``, is held during
 frame ``k + 1`` (zero-order hold), and the correction of frame ``k + 1`` is the
@@ -49,7 +61,9 @@ class Actuator:
     order : int
         1 (first-order low-pass) or 2 (second order).
     damping : float
-        Damping ratio of the second-order model (> 0; ignored for order 1).
+        Damping ratio of the second-order model (finite, > 0; ignored for order 1);
+        from 1 up, two real poles (overdamped), tending to the first-order model as
+        it grows.
     stroke : float, optional
         Largest command magnitude (> 0), in the units of the mode; None for no limit.
     delay : int
@@ -95,16 +109,53 @@ class Actuator:
         return math.isinf(self.bandwidth) and self.delay == 0
 
     def continuous(self):
-        """``(A_c, B_c, C_c)`` of the continuous model (empty for an ideal actuator)."""
+        """``(A_c, B_c, C_c)`` of the continuous model (empty for an ideal actuator).
+
+        Second order: the companion form ``[[0, 1], [-w_n^2, -2 zeta w_n]]`` for
+        ``zeta < 1``, the cascade ``[[-p_1, p_1], [0, -p_2]]``, ``B_c = [0, p_2]^T``
+        (module docstring) from ``zeta = 1`` up.
+
+        Raises
+        ------
+        LqgDesignError
+            A damping so large that ``p_2`` exceeds the float range (about 1e150): the
+            model is then the first-order one to double precision.
+        """
         if math.isinf(self.bandwidth):
             return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0))
         wb = 2 * math.pi * self.bandwidth
         if self.order == 1:
             return np.array([[-wb]]), np.array([[wb]]), np.array([[1.0]])
         z = self.damping
-        wn = wb / math.sqrt(1 - 2 * z * z + math.sqrt((1 - 2 * z * z) ** 2 + 1))
+        if z >= 1:
+            p1, p2, _ = self._real_poles()
+            if not math.isfinite(p2):
+                raise LqgDesignError(
+                    f"damping {z:g} puts the fast pole beyond the float range; the actuator "
+                    "is the first-order one to double precision: use order=1")
+            return (np.array([[-p1, p1], [0.0, -p2]]), np.array([[0.0], [p2]]),
+                    np.array([[1.0, 0.0]]))
+        b = 1 - 2 * z * z                          # in (-1, 1]: b + hypot(b, 1) >= 0.41
+        wn = wb / math.sqrt(b + math.hypot(b, 1.0))
         return (np.array([[0.0, 1.0], [-wn * wn, -2 * z * wn]]), np.array([[0.0], [wn * wn]]),
                 np.array([[1.0, 0.0]]))
+
+    def _real_poles(self) -> tuple[float, float, float]:
+        """``(p_1, p_2, 1 / q)`` of an overdamped second order (``zeta >= 1``).
+
+        ``q = 1 / (zeta + sqrt(zeta^2 - 1))`` is the small root of ``q^2 - 2 zeta q + 1``,
+        computed without the cancellation of ``zeta - sqrt(zeta^2 - 1)`` and without
+        squaring ``zeta``; ``p_2 = p_1 / q^2`` is ``inf`` once it leaves the float range.
+        """
+        z, wb = self.damping, 2 * math.pi * self.bandwidth
+        with np.errstate(over="ignore", divide="ignore"):
+            big = np.float64(z) * (1.0 + math.sqrt((1.0 - 1.0 / z) * (1.0 + 1.0 / z)))
+            r = float(1.0 / big) ** 2                               # p_1 / p_2, in [0, 1]
+            rho = r * r
+            u = 2.0 / (1.0 + rho + math.sqrt((1.0 + rho) ** 2 + 4.0 * rho))  # (w_b / p_1)^2
+            p1 = wb / math.sqrt(u)
+            p2 = float(np.float64(p1) / np.float64(r))
+        return p1, p2, float(big)
 
     def discrete(self, *, fs) -> control.StateSpace:
         """The actuator at frame rate ``fs``: a SISO ``control.StateSpace`` from ``u`` to ``a``.
@@ -126,12 +177,16 @@ class Actuator:
             Frame rate in Hz (> 0).
         """
         fs = v.positive("fs", fs)
-        Ac, Bc, Cc = self.continuous()
-        n = Ac.shape[0]
-        M = np.zeros((n + 1, n + 1))
-        M[:n, :n], M[:n, n:] = Ac, Bc
-        E = sla.expm(M / fs)
-        Phi, Gam = E[:n, :n], E[:n, n:]
+        if self.order == 2 and self.damping >= 1 and not math.isinf(self.bandwidth):
+            Phi, Gam = self._overdamped_zoh(1.0 / fs)
+            Cc, n = np.array([[1.0, 0.0]]), 2
+        else:
+            Ac, Bc, Cc = self.continuous()
+            n = Ac.shape[0]
+            M = np.zeros((n + 1, n + 1))
+            M[:n, :n], M[:n, n:] = Ac, Bc
+            E = sla.expm(M / fs)
+            Phi, Gam = E[:n, :n], E[:n, n:]
         A, B, C, D = Phi, Gam, Cc @ Phi, Cc @ Gam if n else np.ones((1, 1))
         for _ in range(self.delay):                 # z^-1: one more state holding the output
             k = A.shape[0]
@@ -145,6 +200,22 @@ class Actuator:
                 f"bandwidth {self.bandwidth:g} Hz is too large to discretise at fs = {fs:g} Hz; "
                 "use inf for an ideal actuator")
         return A, B, C, D
+
+    def _overdamped_zoh(self, T):
+        """``(Phi, Gamma)`` of the cascade of two real lags over a frame ``T`` (closed form
+        of the module docstring; valid for every damping >= 1, ``p_2`` infinite included)."""
+        p1, p2, s = self._real_poles()
+        a1, a2 = math.exp(-p1 * T), math.exp(-p2 * T)
+        z = self.damping
+        # p_2 - p_1 = w_n (s - 1/s) = 2 w_n sqrt(zeta^2 - 1), w_n = p_1 s
+        with np.errstate(over="ignore"):
+            d = float(np.float64(2 * p1 * T) * np.float64(s)
+                      * np.float64(math.sqrt((z - 1) * (z + 1))))
+        phi1 = 1.0 if d == 0 else (-math.expm1(-d) / d if math.isfinite(d) else 0.0)
+        c = p1 * T * a1 * phi1                      # the slow state's pull from the fast one
+        Phi = np.array([[a1, c], [0.0, a2]])
+        Gam = np.array([[-math.expm1(-p1 * T) - c], [-math.expm1(-p2 * T)]])
+        return Phi, Gam
 
     def response(self, freqs, *, fs) -> np.ndarray:
         """Complex frequency response ``a / u`` of :meth:`discrete` at ``freqs`` (Hz).

@@ -113,3 +113,94 @@ def test_series_without_modes_and_singular_noise_are_refused():
     no_direct_noise = lq.DisturbanceModel([[0.9]], [[1.0]], [[1.0]], [[0.0]], fs=FS)
     with pytest.raises(lq.LqgDesignError, match="noise_var"):
         lq.minimum_variance(no_direct_noise, lq.Loop(FS), 0.0)
+
+
+# ------------------------------------------------------------------ Actuator
+def _zoh_ahead_response(A, B, C, f, fs):
+    """``z H_zoh(z)`` of a continuous (A, B, C) by scipy's ZOH discretisation (the actuator
+    convention: the position at the end of the frame the command is held over)."""
+    from scipy.signal import cont2discrete
+    Ad, Bd, Cd, Dd, _ = cont2discrete((A, B, C, np.zeros((1, 1))), 1 / fs, method="zoh")
+    z = np.exp(2j * np.pi * np.asarray(f) / fs)
+    n = Ad.shape[0]
+    return np.array([zk * (Cd @ np.linalg.solve(zk * np.eye(n) - Ad, Bd) + Dd)[0, 0]
+                     for zk in z])
+
+
+@pytest.mark.parametrize("damping", [0.3, 1.0, 1 + 1e-7, 1.5, 3.0, 10.0])
+def test_second_order_actuator_matches_scipy_zoh_of_the_companion_form(damping):
+    # independent route: scipy's ZOH (a matrix exponential) of the textbook companion form
+    # H = w_n^2 / (s^2 + 2 zeta w_n s + w_n^2). That route is itself accurate only while the
+    # two poles are within a few decades (measured: 1e-14 at zeta 3, 3e-11 at 30, 7e-7 at
+    # 300, 1.6e-2 at 3000), hence zeta <= 10 and 1e-11.
+    wb = 2 * np.pi * 10.0
+    b = 1 - 2 * damping**2
+    wn = wb / np.sqrt(b + np.sqrt(b * b + 1))
+    A = np.array([[0.0, 1.0], [-wn**2, -2 * damping * wn]])
+    f = np.linspace(0.0, FS / 2, 51)
+    ref = _zoh_ahead_response(A, np.array([[0.0], [wn**2]]), np.array([[1.0, 0.0]]), f, FS)
+    act = lq.Actuator(10.0, order=2, damping=damping)
+    np.testing.assert_allclose(act.response(f, fs=FS), ref, rtol=0, atol=1e-11)
+
+
+@pytest.mark.parametrize("damping", [1e2, 1e4, 1e6, 1e8, 1e20, 1e200, 1.7e308])
+def test_heavily_overdamped_actuator_tends_to_the_first_order_one(damping):
+    # issue 16 item 9: damping >= 1e4 raised ZeroDivisionError. The two real poles are
+    # p1 -> w_b and p2 ~ 4 zeta^2 w_b; the fast lag 1 / (1 + s / p2) changes the response by
+    # about w / p2 times the first-order one's |G1(w)| <= w_b / w, i.e. by <= 1 / (4 zeta^2)
+    # (measured 0.234 / zeta^2), down to rounding (1e-16) once that is below it
+    act = lq.Actuator(10.0, order=2, damping=damping)
+    A, B, C, D = act.matrices(fs=FS)
+    assert all(np.all(np.isfinite(x)) for x in (A, B, C, D))
+    assert np.max(np.abs(np.linalg.eigvals(A))) < 1
+    f = np.linspace(0.0, FS / 2, 51)
+    first = lq.Actuator(10.0).response(f, fs=FS)
+    np.testing.assert_allclose(act.response(f, fs=FS), first, rtol=0,
+                               atol=0.25 / damping / damping + 1e-15)
+    assert act.response([0.0], fs=FS)[0] == pytest.approx(1.0, abs=1e-15)
+
+
+def test_overdamped_actuator_bandwidth_is_its_minus_3_db_point():
+    # the continuous cascade p1 p2 / ((s + p1)(s + p2)) has |H(j w_b)| = 1/sqrt(2) exactly,
+    # and its poles have the sum 2 zeta w_n and product w_n^2 of the companion form
+    for damping in (1.0, 2.0, 1e3, 1e6):
+        Ac, Bc, Cc = lq.Actuator(12.0, order=2, damping=damping).continuous()
+        s = 2j * np.pi * 12.0
+        H = (Cc @ np.linalg.solve(s * np.eye(2) - Ac, Bc))[0, 0]
+        assert abs(H) == pytest.approx(1 / np.sqrt(2), rel=1e-12)
+        p1, p2 = -np.diag(Ac)
+        wn = np.sqrt(p1 * p2)
+        assert (p1 + p2) / (2 * wn) == pytest.approx(damping, rel=1e-12)
+    with pytest.raises(lq.LqgDesignError, match="damping.*order=1"):
+        lq.Actuator(12.0, order=2, damping=1e200).continuous()
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(bandwidth=None), "bandwidth"),
+    (dict(bandwidth=-np.inf), "bandwidth"),
+    (dict(bandwidth=10.0, order=True), "order"),
+    (dict(bandwidth=10.0, order="2"), "order"),
+    (dict(bandwidth=10.0, order=2, damping=np.inf), "damping"),
+    (dict(bandwidth=10.0, order=2, damping=-0.5), "damping"),
+    (dict(bandwidth=10.0, order=2, damping="low"), "damping"),
+    (dict(bandwidth=10.0, stroke=np.nan), "stroke"),
+    (dict(bandwidth=10.0, stroke=-1.0), "stroke"),
+    (dict(bandwidth=10.0, delay=1.0), "delay"),
+    (dict(bandwidth=10.0, delay=True), "delay"),
+])
+def test_actuator_constructor_bad_input(kwargs, match):
+    with pytest.raises(lq.LqgDesignError, match=match):
+        lq.Actuator(**kwargs)
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda a: a.matrices(fs=0.0), "fs"),
+    (lambda a: a.matrices(fs=np.inf), "fs"),
+    (lambda a: a.response([10.0], fs=-1.0), "fs"),
+    (lambda a: a.response([300.0], fs=FS), "freqs"),
+    (lambda a: a.response([np.nan], fs=FS), "freqs"),
+    (lambda a: a.response("ten", fs=FS), "freqs"),
+])
+def test_actuator_method_bad_input(call, match):
+    with pytest.raises(lq.LqgDesignError, match=match):
+        call(lq.Actuator(10.0, order=2, damping=0.5))

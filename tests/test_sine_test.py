@@ -110,3 +110,16 @@ def test_too_few_frames_give_no_circle():
         lq.Actuator(10.0, order=2.0)
     with pytest.raises(lq.LqgDesignError, match="bandwidth"):
         lq.Actuator(1e300).discrete(fs=FS)
+
+
+def test_second_order_fit_of_a_first_order_mirror_heads_to_large_damping():
+    # a first-order mirror seen through a second-order model: the fit drives the damping up
+    # (overdamped, the fast pole leaving), which raised ZeroDivisionError from damping 1e4
+    # (issue 16 item 9); noise-free circles are met to rounding, so the fitted model's
+    # response equals the mirror's to the fit's tolerance (measured 1e-9)
+    mirror = lq.Actuator(10.0)
+    data = simulate_sine_test(mirror, FREQS, fs=FS, amplitude=3.0)
+    fit = sine_test(FREQS, data, fs=FS, amplitude=3.0).fit(model="second-order")
+    assert fit.order == 2 and fit.damping > 1e3
+    np.testing.assert_allclose(np.abs(fit.response(FREQS, fs=FS)),
+                               np.abs(mirror.response(FREQS, fs=FS)), rtol=1e-7)
