@@ -155,6 +155,11 @@ def _fits_failure(path, exc, hint) -> DataFileError:
     if hdu:
         return DataFileError(f"path {path!r} is truncated or corrupt: HDU {hdu[1]} (counted "
                              "from 0) is incomplete or unreadable")
+    size = re.search(r"actual file length \((\d+)\) is smaller than the expected size "
+                     r"\((\d+)\)", text)
+    if size:
+        return DataFileError(f"path {path!r} is truncated: {size[1]} bytes, where its headers "
+                             f"announce {size[2]}")
     if "Missing padding" in text:
         return DataFileError(f"path {path!r} is truncated or corrupt: a header ends before "
                              "its 2880-byte FITS block does")
@@ -178,8 +183,9 @@ def read_fits(path, names, *, verify, hint, check_format) -> tuple:
         A copy of the primary header, and ``{name: copy of the HDU's data, or None}``.
     """
     try:
-        with warnings_as_errors(), fits.open(path, memmap=False, lazy_load_hdus=False,
-                                             checksum=verify) as hdul:
+        # the file is opened here, so that it is closed even when astropy fails half way
+        with warnings_as_errors(), open(path, "rb") as f, \
+                fits.open(f, memmap=False, lazy_load_hdus=False, checksum=verify) as hdul:
             header = hdul[0].header.copy()
             check_format(header)
             if verify:
@@ -213,7 +219,8 @@ def read_npz(path) -> dict:
     that is not a NumPy array.
     """
     try:
-        with warnings_as_errors(), np.load(path, allow_pickle=False) as z:
+        # the file is opened here, so that it is closed even when numpy fails half way
+        with warnings_as_errors(), open(path, "rb") as f, np.load(f, allow_pickle=False) as z:
             if not isinstance(z, np.lib.npyio.NpzFile):  # pragma: no cover - np.load contract
                 raise DataFileError(f"path {path!r} is not an .npz archive")
             arrays = {k: z[k] for k in z.files}
@@ -239,10 +246,10 @@ def array_digest(arrays) -> str:
     """
     digest = hashlib.sha256()
     for name in sorted(arrays):
-        a = np.ascontiguousarray(arrays[name])
+        a = np.asarray(arrays[name])
         shape = ",".join(str(n) for n in a.shape)
         digest.update(f"{name}\0{a.dtype.str}\0{shape}\0".encode())
-        digest.update(a.tobytes())
+        digest.update(a.tobytes(order="C"))
     return digest.hexdigest()
 
 

@@ -377,14 +377,22 @@ def load_plain_telemetry(path, *, fs, delay, og_est=1.0, units: str = "mas") -> 
             # numpy warns (UserWarning) on a .csv with no data and returns an empty array:
             # that is refused below, in the toolbox's words, instead of reaching the user
             warnings.simplefilter("always")
-            data = (np.load(path, allow_pickle=False) if kind == ".npy"
-                    else np.loadtxt(path, delimiter=",", comments="#", ndmin=2))
+            if kind == ".npy":
+                # opened here, so that it is closed whatever np.load makes of it (a zip
+                # archive under a .npy name included)
+                with open(path, "rb") as f:
+                    data = np.load(f, allow_pickle=False)
+                    if isinstance(data, np.lib.npyio.NpzFile):
+                        data.close()
+                        raise DataFileError(f"path {path!r} is an .npz archive, not a .npy "
+                                            "array")
+            else:
+                data = np.loadtxt(path, delimiter=",", comments="#", ndmin=2)
+    except DataFileError:
+        raise
     except Exception as exc:  # noqa: BLE001 - anything numpy cannot read is a bad file
         raise DataFileError(f"path {path!r} is not a readable {kind} array: "
                             f"{type(exc).__name__}: {one_line(exc)}") from None
-    if isinstance(data, np.lib.npyio.NpzFile):
-        data.close()
-        raise DataFileError(f"path {path!r} is an .npz archive, not a .npy array")
     data = np.asarray(data)
     if data.size == 0:
         raise DataFileError(f"path {path!r} holds no samples (shape {data.shape}): an empty "
