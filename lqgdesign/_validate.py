@@ -10,6 +10,13 @@ import numpy as np
 
 from .errors import LqgDesignError
 
+#: largest sample magnitude the computations on a record accept (:func:`centred_series`, and
+#: :func:`series` with ``max_abs``): squares of samples (1e200) summed over any record, and
+#: periodograms ``|sum_k x_k e^{-j w k}|^2 <= (n 1e100)^2``, stay far below the float range
+#: (1.8e308), which a single sample above about 1e154 already overflows (measured on a
+#: 3000-frame POL: Welch PSD, noise estimate, AR and subspace identification)
+MAX_SAMPLE = 1e100
+
 
 def positive(name: str, value, *, allow_zero: bool = False) -> float:
     """A finite real scalar > 0 (or >= 0 with ``allow_zero``)."""
@@ -65,8 +72,14 @@ def matrix(name: str, value, *, ndim: int = 2) -> np.ndarray:
     return arr
 
 
-def series(name: str, value, *, n_modes: int | None = None, min_length: int = 1) -> np.ndarray:
-    """A finite time series of shape (n_steps,) or (n_steps, n_modes), returned 2-D."""
+def series(name: str, value, *, n_modes: int | None = None, min_length: int = 1,
+           max_abs: float | None = None) -> np.ndarray:
+    """A finite time series of shape (n_steps,) or (n_steps, n_modes), returned 2-D.
+
+    With ``max_abs`` (normally :data:`MAX_SAMPLE`), a sample larger in magnitude is
+    refused as too large for the computation; without it any finite sample is kept (a
+    record stored, not computed on).
+    """
     if not _is_numeric(value):
         raise LqgDesignError(f"{name} must be a real numeric array, got {type(value).__name__}")
     arr = np.asarray(value, dtype=float)
@@ -86,15 +99,25 @@ def series(name: str, value, *, n_modes: int | None = None, min_length: int = 1)
             f"{name} must have at least {min_length} samples, got {arr.shape[0]}")
     if not np.all(np.isfinite(arr)):
         raise LqgDesignError(f"{name} must not contain NaN or infinite samples")
+    if max_abs is not None:
+        big = np.abs(arr)
+        k, j = np.unravel_index(np.argmax(big), big.shape)
+        if big[k, j] > max_abs:
+            raise LqgDesignError(
+                f"{name} must have samples of magnitude <= {max_abs:g} (larger ones overflow "
+                f"the computation), got {arr[k, j]:.3g} at sample {k} of mode {j}")
     return arr
 
 
-def centred_series(name: str, value, *, min_length: int = 2, why: str = "") -> np.ndarray:
+def centred_series(name: str, value, *, min_length: int = 2, why: str = "",
+                   max_abs: float | None = MAX_SAMPLE) -> np.ndarray:
     """:func:`series` with its mean removed; a constant (zero-variance) mode is refused.
 
-    ``why`` says where ``min_length`` comes from, for the error message.
+    ``why`` says where ``min_length`` comes from, for the error message; samples larger
+    than ``max_abs`` in magnitude (:data:`MAX_SAMPLE`, the identification's and the
+    design's limit) are refused.
     """
-    arr = series(name, value)
+    arr = series(name, value, max_abs=max_abs)
     if arr.shape[0] < min_length:
         raise LqgDesignError(
             f"{name} must have at least {min_length} samples{' (' + why + ')' if why else ''}, "

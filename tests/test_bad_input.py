@@ -204,3 +204,114 @@ def test_actuator_constructor_bad_input(kwargs, match):
 def test_actuator_method_bad_input(call, match):
     with pytest.raises(lq.LqgDesignError, match=match):
         call(lq.Actuator(10.0, order=2, damping=0.5))
+
+
+# ------------------------------------------------------------------ sine test
+_SINE_FREQS = [2.0, 4.0]
+
+
+def _sine_data():
+    return lq.identify.simulate_sine_test(lq.Actuator(10.0), _SINE_FREQS, fs=FS, amplitude=1.0)
+
+
+@pytest.mark.parametrize("centroids, match", [
+    ("records", r"centroids must be a list"),
+    (lambda d: np.stack([d[0][:100], d[1][:100]]), r"centroids must be a list"),
+    (lambda d: d[:1], r"centroids must be a list of 2"),
+    (lambda d: [np.full(d[0].shape, "a"), d[1]], r"centroids\[0\] must be a real numeric"),
+    (lambda d: [d[0], [[1 + 2j, 0j]] * 300], r"centroids\[1\] must be a real numeric"),
+    (lambda d: [d[0], None], r"centroids\[1\] must be a real numeric"),
+    (lambda d: [d[0], d[1][:, :1]], r"centroids\[1\] must have shape"),
+    (lambda d: [d[0], d[1][None]], r"centroids\[1\] must have shape"),
+    (lambda d: [d[0], np.where(np.arange(len(d[1]))[:, None] == 7, 1e300, d[1])],
+     r"centroids\[1\] must have finite entries of magnitude <= 1e\+100"),
+])
+def test_sine_test_bad_centroids(centroids, match):
+    # issue 16 item 10: string centroids raised numpy's ValueError
+    data = centroids(_sine_data()) if callable(centroids) else centroids
+    with pytest.raises(lq.LqgDesignError, match=match):
+        lq.identify.sine_test(_SINE_FREQS, data, fs=FS, amplitude=1.0)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(freqs=[2.0, np.inf]), "freqs"), (dict(freqs=[[2.0, 4.0]]), "freqs"),
+    (dict(freqs=[2.0, 0.0]), "freqs"), (dict(freqs="2,4"), "freqs"),
+    (dict(fs=np.nan), "fs"), (dict(fs=None), "fs"),
+    (dict(amplitude=-1.0), "amplitude"), (dict(amplitude=np.inf), "amplitude"),
+])
+def test_sine_test_bad_arguments(kwargs, match):
+    args = dict(freqs=_SINE_FREQS, centroids=_sine_data(), fs=FS, amplitude=1.0)
+    args.update(kwargs)
+    with pytest.raises(lq.LqgDesignError, match=match):
+        lq.identify.sine_test(args.pop("freqs"), args.pop("centroids"), **args)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(lost=3), "lost must be a sequence"), (dict(lost="01"), "lost must be a sequence"),
+    (dict(lost=[-1]), "lost"), (dict(lost=[2]), "lost"),
+    (dict(periods=0.0), "periods"), (dict(periods=1e12), r"2.5e\+14 for periods = 1e\+12"),
+    (dict(actuator=lq.Actuator(1e-20)), "lead-in of inf for the actuator to settle"),
+    (dict(actuator=lq.Actuator(1e-6)), r"lead-in of 2.39e\+09 for the actuator to settle"),
+    (dict(noise=-0.1), "noise"), (dict(drift=np.nan), "drift"),
+    (dict(outliers=0.5), "outliers"), (dict(seed=1.5), "seed"),
+    (dict(actuator="mirror"), "actuator"),
+])
+def test_simulate_sine_test_bad_arguments(kwargs, match):
+    # periods = 1e12 asked numpy for 3.5 PiB (MemoryError), an actuator whose transient never
+    # settles at this rate divided by log(1) = 0, lost=3 was a TypeError
+    args = dict(actuator=lq.Actuator(10.0), freqs=_SINE_FREQS, fs=FS, amplitude=1.0)
+    args.update(kwargs)
+    with pytest.raises(lq.LqgDesignError, match=match):
+        lq.identify.simulate_sine_test(args.pop("actuator"), args.pop("freqs"), **args)
+
+
+# ------------------------------------------------------------------ huge samples
+def _ar2_record(n=3000, seed=0):
+    rng = np.random.default_rng(seed)
+    e = rng.standard_normal(n + 200)
+    x = np.zeros_like(e)
+    for k in range(2, e.size):
+        x[k] = 1.5 * x[k - 1] - 0.8 * x[k - 2] + e[k]
+    return x[200:, None]
+
+
+@pytest.mark.parametrize("call", [
+    lambda p: lq.identify.ar(p, 4, fs=FS),
+    lambda p: lq.identify.subspace(p, 2, fs=FS),
+    lambda p: lq.identify.noise_variance(p, fs=FS),
+    lambda p: lq.identify.select_order(p, [2, 4], fs=FS),
+    lambda p: lq.identify.refine(lq.identify.ar(_ar2_record(), 2, fs=FS).model, p),
+], ids=["ar", "subspace", "noise_variance", "select_order", "refine"])
+def test_a_huge_sample_is_refused_as_too_large_not_as_nan(call):
+    # issue 16 item 17: a finite 1e300 sample overflowed inside and was reported as "must
+    # not contain NaN or infinite" (ar), or raised scipy's ValueError (subspace); the limit
+    # is _validate.MAX_SAMPLE, 1e100
+    pol = _ar2_record()
+    pol[1234] = 1e300
+    with pytest.raises(lq.LqgDesignError,
+                       match=r"pol must have samples of magnitude <= 1e\+100 .* got 1e\+300 at "
+                             r"sample 1234 of mode 0"):
+        call(pol)
+
+
+def test_a_telemetry_record_with_a_huge_sample_is_refused_when_computed_on():
+    # a Telemetry stores any finite sample (files round-trip bit for bit); the identification
+    # run on its POL names the limit
+    y = _ar2_record()
+    y[50] = -1e300
+    tel = lq.Telemetry(y, np.zeros_like(y), fs=FS, delay=2)
+    with pytest.raises(lq.LqgDesignError, match=r"magnitude <= 1e\+100 .* -1e\+300"):
+        lq.identify.ar(tel.pol(), 2, fs=FS)
+
+
+def test_samples_up_to_the_limit_are_identified_right():
+    # at the limit the identification is scale invariant: the AR coefficients of the record
+    # scaled to a largest sample of 0.9e100 equal those of the record (to rounding, 1e-9),
+    # and the innovation variance scales by the square of the factor
+    pol = _ar2_record()
+    scale = 0.9e100 / np.max(np.abs(pol))
+    unit, big = lq.identify.ar(pol, 2, fs=FS), lq.identify.ar(pol * scale, 2, fs=FS)
+    np.testing.assert_allclose(big.coeffs, unit.coeffs, rtol=1e-9)
+    np.testing.assert_allclose(big.innovation_cov, unit.innovation_cov * scale**2, rtol=1e-9)
+    # and the coefficients are the AR(2) simulated (3000 samples: standard error ~0.01)
+    np.testing.assert_allclose(np.ravel(unit.coeffs), [1.5, -0.8], atol=0.05)

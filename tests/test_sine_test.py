@@ -123,3 +123,48 @@ def test_second_order_fit_of_a_first_order_mirror_heads_to_large_damping():
     assert fit.order == 2 and fit.damping > 1e3
     np.testing.assert_allclose(np.abs(fit.response(FREQS, fs=FS)),
                                np.abs(mirror.response(FREQS, fs=FS)), rtol=1e-7)
+
+
+def test_a_constant_record_is_an_unusable_test_with_its_reason():
+    # issue 16 item 10: a constant centroid record raised scipy's "array must not contain
+    # infs or NaNs" (a zero residual scale); a centre that never moves draws no circle
+    good = simulate_sine_test(lq.Actuator(10.0), [5.0], fs=FS, amplitude=1.0, noise=0.01,
+                              seed=0)[0]
+    still = np.zeros_like(good)
+    tip_only = good.copy()
+    tip_only[:, 1] = 0.3
+    st = sine_test([5.0, 5.0, 5.0, 5.0], [still, still + 2.5, tip_only, good], fs=FS,
+                   amplitude=1.0)
+    assert st.usable.tolist() == [False, False, False, True]
+    assert "constant on tip and tilt" in st.reason[0] and "constant on tip and" in st.reason[1]
+    assert "constant on tilt" in st.reason[2] and "tip and" not in st.reason[2]
+    assert np.isnan(st.gain[:3]).all()
+    # the usable test is the one fitted alone
+    alone = sine_test([5.0], [good], fs=FS, amplitude=1.0)
+    assert st.gain[3] == alone.gain[0] and st.gain_std[3] == alone.gain_std[0]
+
+
+@pytest.mark.parametrize("amplitude", [1e-100, 1e-8, 1e40, 1e99])
+def test_circles_do_not_depend_on_the_units_of_the_centroids(amplitude):
+    # the fit works in units of each axis' largest centre: the same test in other units
+    # gives the same gains and errors (measured to 4e-11 and 5e-9; the robust fit's
+    # iterations stop at tolerances relative to the data, hence 1e-8)
+    mirror = lq.Actuator(10.0)
+    unit = simulate_sine_test(mirror, FREQS, fs=FS, amplitude=1.0, noise=0.01, seed=1)
+    ref = sine_test(FREQS, unit, fs=FS, amplitude=1.0)
+    scaled = sine_test(FREQS, [c * amplitude for c in unit], fs=FS, amplitude=amplitude)
+    assert scaled.usable.all()
+    np.testing.assert_allclose(scaled.gain, ref.gain, rtol=1e-8)
+    np.testing.assert_allclose(scaled.gain_std, ref.gain_std, rtol=1e-6)
+    np.testing.assert_allclose(scaled.diameter, ref.diameter * amplitude, rtol=1e-8)
+
+
+def test_fit_of_exact_gains_with_zero_error():
+    # a SineTest built by hand with exact gains and zero standard errors: the fit's weights
+    # are capped (1e12) instead of infinite, and the bandwidth is recovered to rounding
+    mirror = lq.Actuator(8.0)
+    f = np.array([2.0, 6.0, 12.0, 30.0])
+    G = mirror.response(f, fs=FS)
+    st = lq.identify.SineTest(f, 2 * np.abs(G), np.abs(G), np.zeros(4), np.angle(G),
+                              ("",) * 4, 1.0, FS)
+    assert st.fit().bandwidth == pytest.approx(8.0, rel=1e-9)

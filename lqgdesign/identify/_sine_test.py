@@ -11,15 +11,16 @@ scale from the median absolute deviation, :func:`scipy.optimize.least_squares`),
     x_k = a cos(w t_k) + b sin(w t_k) + c_0 + c_1 t_k + c_2 t_k^2 + n_k,
 
 the polynomial absorbing a slow drift of the centre and the loss the outliers; frames
-with a non-finite centre are dropped. Tip gives ``G = (b + j a) / A``, tilt
-``G = (a - j b) / A``; the radius is the mean of the two ``|G| A`` and its standard
-error ``s sqrt(2 / N) / sqrt(2)`` (``s`` the robust residual scale, ``N`` frames). No
-circle is fitted (NaN, with the reason) when the record holds fewer than
-:data:`MIN_PERIODS` periods, ``f`` is not in (0, fs/2), fewer than half the frames
-(or :data:`MIN_FRAMES`) have a centre, the radius is below :data:`MIN_SNR` standard
-errors, or the two axes disagree (amplitudes differing by more than
-:data:`MAX_AXIS_MISMATCH` relative, or phases by more than the same in radians): then
-the centre does not draw a circle.
+with a non-finite centre are dropped (finite centres must be at most 1e100 in magnitude,
+the toolbox's limit on samples, for the fit to square them). Tip gives
+``G = (b + j a) / A``, tilt ``G = (a - j b) / A``; the radius is the mean of the two
+``|G| A`` and its standard error ``s sqrt(2 / N) / sqrt(2)`` (``s`` the robust residual
+scale, ``N`` frames). No circle is fitted (NaN, with the reason) when the record holds
+fewer than :data:`MIN_PERIODS` periods, ``f`` is not in (0, fs/2), fewer than half the
+frames (or :data:`MIN_FRAMES`) have a centre, the centre is constant on an axis (the
+mirror did not move), the radius is below :data:`MIN_SNR` standard errors, or the two
+axes disagree (amplitudes differing by more than :data:`MAX_AXIS_MISMATCH` relative, or
+phases by more than the same in radians): then the centre does not draw a circle.
 
 :meth:`SineTest.fit` fits ``log |G|`` of an :class:`lqgdesign.Actuator` (first or second
 order, the toolbox's ZOH model at ``fs``) to the measured gains, weighted by their
@@ -54,6 +55,8 @@ MAX_AXIS_MISMATCH = 0.3
 MIN_FRAMES = 10
 #: models :meth:`SineTest.fit` can fit
 SINE_TEST_MODELS = ("first-order", "second-order")
+#: most frames of one record :func:`simulate_sine_test` builds (a few arrays of this length)
+MAX_SIMULATED_FRAMES = 10**7
 
 
 @dataclass(frozen=True, eq=False)
@@ -112,7 +115,8 @@ class SineTest:
                 f"a {model} fit needs at least {n_par + 1} frequencies with a circle, got "
                 f"{int(ok.sum())}: {self._why()}")
         f, g = self.freqs[ok], self.gain[ok]
-        w = g / self.gain_std[ok]                          # 1 / relative error
+        # 1 / relative error, capped at 1e12 (a noise-free circle may carry a zero error)
+        w = 1.0 / np.maximum(self.gain_std[ok] / g, 1e-12)
 
         def make(p):
             if n_par == 1:
@@ -157,10 +161,18 @@ def sine_test(freqs, centroids, *, fs, amplitude) -> SineTest:
     out = {k: np.full(f.size, np.nan) for k in ("diameter", "gain", "std", "phase")}
     reasons = []
     for i, (fi, c) in enumerate(zip(f, centroids, strict=True)):
+        if not v._is_numeric(c):
+            raise LqgDesignError(f"centroids[{i}] must be a real numeric array of shape (n_i, 2) "
+                                 f"(tip, tilt), got {type(c).__name__} of {np.asarray(c).dtype}")
         c = np.asarray(c, dtype=float)
         if c.ndim != 2 or c.shape[1] != 2:
             raise LqgDesignError(
                 f"centroids[{i}] must have shape (n_i, 2) (tip, tilt), got {c.shape}")
+        finite = np.abs(c[np.isfinite(c)])
+        if finite.size and finite.max() > v.MAX_SAMPLE:
+            raise LqgDesignError(
+                f"centroids[{i}] must have finite entries of magnitude <= {v.MAX_SAMPLE:g} "
+                f"(the fit squares them), got {finite.max():.3g}")
         why, fit = _circle(fi, c, fs, amp)
         reasons.append(why)
         if not why:
@@ -194,20 +206,31 @@ def _circle(f, c, fs, amp):
     if good.sum() < max(n / 2, MIN_FRAMES):
         return f"PSF centre lost in {n - good.sum()} of {n} frames", None
     t, c = t[good], c[good]
+    # a centre that never moves on an axis carries no circle (and leaves the fit no scale)
+    still = [name for name, x in zip(("tip", "tilt"), c.T, strict=True)
+             if np.ptp(x) <= 1e-12 * np.max(np.abs(x))]
+    if still:
+        return (f"PSF centre constant on {' and '.join(still)} over the {t.size} frames: "
+                "the mirror did not move"), None
     wt = 2 * np.pi * f * t
     tn = (t - t.mean()) / max(np.ptp(t), 1e-300)
     X = np.column_stack([np.cos(wt), np.sin(wt), np.ones_like(t), tn, tn * tn])
     coef, scale = [], []
     for axis in range(2):
-        x = c[:, axis]
+        # fitted in units of the axis' largest value, so that neither tiny nor huge centres
+        # (up to MAX_SAMPLE) underflow or overflow in the squares of the fit
+        unit = np.max(np.abs(c[:, axis]))
+        x = c[:, axis] / unit
         beta = np.linalg.lstsq(X, x, rcond=None)[0]
-        s0 = 1.4826 * np.median(np.abs(x - X @ beta)) or 1e-12 * (np.abs(x).max() + 1e-300)
+        # a noise-free record has no residual scale: one of the signal's instead
+        s0 = 1.4826 * np.median(np.abs(x - X @ beta)) or 1e-12
         res = so.least_squares(lambda b, x=x, s0=s0: (X @ b - x) / s0, beta, loss="soft_l1",
                                f_scale=2.0)
         r = x - X @ res.x
-        coef.append(res.x[:2])
+        coef.append(res.x[:2] * unit)
         # robust scale, corrected for the degrees of freedom of the fit
-        scale.append(1.4826 * np.median(np.abs(r)) * math.sqrt(r.size / (r.size - X.shape[1])))
+        scale.append(1.4826 * np.median(np.abs(r)) * math.sqrt(r.size / (r.size - X.shape[1]))
+                     * unit)
     (a_x, b_x), (a_y, b_y) = coef
     g_tip, g_tilt = complex(b_x, a_x) / amp, complex(a_y, -b_y) / amp
     rad = (abs(g_tip) + abs(g_tilt)) / 2 * amp
@@ -242,7 +265,7 @@ def simulate_sine_test(actuator, freqs, *, fs, amplitude, periods: float = 20.0,
     amplitude : float
         Commanded amplitude (> 0).
     periods : float
-        Periods per record (> 0).
+        Periods per record (> 0; at most ``1e7`` frames per record).
     noise : float
         Standard deviation of the white centroid noise per axis, relative to ``amplitude``
         (>= 0).
@@ -267,6 +290,8 @@ def simulate_sine_test(actuator, freqs, *, fs, amplitude, periods: float = 20.0,
     po = v.positive("outliers", outliers, allow_zero=True)
     if po >= 0.5:
         raise LqgDesignError(f"outliers must be in [0, 0.5), got {outliers!r}")
+    if isinstance(lost, (str, bytes)) or not np.iterable(lost):
+        raise LqgDesignError(f"lost must be a sequence of test indices, got {lost!r}")
     lost = {v.integer("lost", i) for i in lost}
     if lost and max(lost) >= f.size:
         raise LqgDesignError(f"lost must hold test indices in [0, {f.size}), got {sorted(lost)}")
@@ -274,15 +299,23 @@ def simulate_sine_test(actuator, freqs, *, fs, amplitude, periods: float = 20.0,
     mats = actuator.matrices(fs=fs)
     # the lead-in lets the actuator's slowest transient decay by e^-30
     rho = spectral_radius(mats[0]) if mats[0].size else 0.0
-    settle = 0 if rho == 0 else math.ceil(30 / -math.log(rho))
+    settle = 0.0 if rho == 0 else (30 / -math.log(rho) if rho < 1 else math.inf)
     out = []
+    frames = np.maximum(64, np.ceil(per * fs / f))
+    lead = np.ceil(2 * fs / f) + np.ceil(settle) + actuator.delay
+    worst = int(np.argmax(frames + lead))
+    if frames[worst] + lead[worst] > MAX_SIMULATED_FRAMES:
+        raise LqgDesignError(
+            f"the record at {f[worst]:g} Hz would hold {frames[worst] + lead[worst]:.3g} frames "
+            f"({frames[worst]:.3g} for periods = {per:g}, a lead-in of {lead[worst]:.3g} "
+            f"for the actuator to settle); simulate_sine_test builds at most "
+            f"{MAX_SIMULATED_FRAMES:g}")
     for i, fi in enumerate(f):
-        n = max(64, math.ceil(per * fs / fi))
-        lead = math.ceil(2 * fs / fi) + settle + actuator.delay
-        k = np.arange(-lead, n)
+        n, lead_i = int(frames[i]), int(lead[i])
+        k = np.arange(-lead_i, n)
         w = 2 * np.pi * fi * k / fs
         cmd = amp * np.column_stack([np.sin(w), np.cos(w)])
-        pos = np.column_stack([lsim(*mats, cmd[:, [j]])[:, 0] for j in range(2)])[lead:]
+        pos = np.column_stack([lsim(*mats, cmd[:, [j]])[:, 0] for j in range(2)])[lead_i:]
         if sd > 0:
             walk = np.cumsum(gen.standard_normal((n, 2)), axis=0)
             walk = uniform_filter1d(walk, size=max(1, n // 10), axis=0, mode="nearest")
