@@ -163,7 +163,13 @@ def _fits_failure(path, exc, hint) -> DataFileError:
     if "Missing padding" in text:
         return DataFileError(f"path {path!r} is truncated or corrupt: a header ends before "
                              "its 2880-byte FITS block does")
-    first = text.strip().splitlines()[0] if text.strip() else ""
+    first = text.strip().splitlines()[0].strip().rstrip(":") if text.strip() else ""
+    if isinstance(exc, Warning) or type(exc).__module__.startswith("astropy"):
+        # astropy's words about the header, without its class names or its advice
+        first = re.split(r"[.,;:] ", first)[0]
+        return DataFileError(f"path {path!r} is not a readable FITS file (truncated or "
+                             f"corrupt): a header breaks the FITS standard"
+                             f"{f' ({first[:120]})' if first else ''}")
     return DataFileError(f"path {path!r} is not a readable FITS file (truncated or corrupt): "
                          f"{type(exc).__name__}{': ' if first else ''}{one_line(first)}")
 
@@ -179,14 +185,16 @@ def read_fits(path, names, *, verify, hint, check_format) -> tuple:
 
     Returns
     -------
-    (astropy.io.fits.Header, dict)
-        A copy of the primary header, and ``{name: copy of the HDU's data, or None}``.
+    (dict, dict)
+        The primary header's cards ``{key: value}`` (every card parsed here, so that a
+        damaged one is refused here too; ``COMMENT`` and ``HISTORY`` left out), and
+        ``{name: copy of the HDU's data, or None}``.
     """
     try:
         # the file is opened here, so that it is closed even when astropy fails half way
         with warnings_as_errors(), open(path, "rb") as f, \
                 fits.open(f, memmap=False, lazy_load_hdus=False, checksum=verify) as hdul:
-            header = hdul[0].header.copy()
+            header = {k: v for k, v in hdul[0].header.items() if k not in ("COMMENT", "HISTORY")}
             check_format(header)
             if verify:
                 for i, hdu in enumerate(hdul):

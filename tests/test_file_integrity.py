@@ -405,3 +405,55 @@ def test_ragged_or_cut_plain_files_are_one_line(tmp_path):
     (tmp_path / "cut.npy").write_bytes(raw[:len(raw) // 2])
     _one_line_refusal(lambda: load_plain_telemetry(tmp_path / "cut.npy", fs=FS, delay=2),
                       "cut.npy")
+
+
+# -- damaged headers, read with and without the integrity check ------------------------------
+
+@pytest.mark.parametrize(("old", "new"), [(b"DELAY   =                    2",
+                                           b"DELAY   =                  ='2"),   # unparsable
+                                          (b"UNITS   = 'mas     '", b"UNITS   = 'm\xe9s     '"),
+                                          (b"END" + b" " * 77, b"END  (" + b" " * 74)])
+def test_damaged_header_card_is_one_line(tel, tmp_path, old, new):
+    path = tmp_path / "tel.fits"
+    tel.save(path)
+    raw = path.read_bytes()
+    assert old in raw and len(old) == len(new)
+    path.write_bytes(raw.replace(old, new, 1))           # the primary header's card
+    # astropy parses cards lazily: the reader must parse them all before it lets go
+    for verify in (True, False):
+        _one_line_refusal(lambda v=verify: lq.Telemetry.load(path, verify=v), "tel.fits")
+
+
+@pytest.mark.parametrize("kind", ["controller", "telemetry"])
+def test_random_bit_flips_refused_or_harmless(ctrl_fits, tel, tmp_path, kind):
+    """Any flipped bit of a FITS or NPZ file is refused in one line without a warning, or
+    (a bit the format ignores: a zip timestamp, FITS padding read back the same) gives the
+    same values as the intact file; a changed value never comes back with verify=True."""
+    rng = np.random.default_rng(11)
+    for suffix in (".fits", ".npz"):
+        path = tmp_path / f"good{suffix}"
+        if kind == "controller":
+            controllers.save(lq.integrator([0.4, 0.3], fs=FS), path, delay=2)
+            loader, key = controllers.load, (lambda r: (r.rtc, r.fs, dict(r.header)))
+        else:
+            tel.save(path)
+            loader, key = lq.Telemetry.load, (lambda r: (r.measurements, r.commands, r.og_est,
+                                                         r.fs, r.delay, r.units))
+        want = key(loader(path))
+        raw = path.read_bytes()
+        bad = tmp_path / f"flip{suffix}"
+        for at in rng.integers(0, len(raw), 60):
+            flipped = bytearray(raw)
+            flipped[at] ^= 1 << int(rng.integers(8))
+            bad.write_bytes(bytes(flipped))
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                try:
+                    got = key(loader(bad))
+                except DataFileError as exc:
+                    assert "\n" not in str(exc) and "Warning" not in str(exc), str(exc)
+                else:
+                    for g, w in zip(got, want, strict=True):
+                        assert (np.array_equal(g, w) if isinstance(g, np.ndarray)
+                                else repr(g) == repr(w)), (suffix, at)
+            assert not caught, [str(w.message) for w in caught]

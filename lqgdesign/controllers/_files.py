@@ -298,7 +298,7 @@ def _write_fits(header, mats, f) -> None:
 
 
 _CONTROLLER_LOADER = "lqgdesign.controllers.load"
-_STRUCTURAL = ("SIMPLE", "BITPIX", "NAXIS", "EXTEND", "COMMENT", "CHECKSUM", "DATASUM", "")
+_STRUCTURAL = ("SIMPLE", "BITPIX", "NAXIS", "EXTEND", "CHECKSUM", "DATASUM", "")
 
 
 def _read_fits(path, verify):
