@@ -16,6 +16,7 @@ import warnings
 
 import numpy as np
 from astropy.io import fits
+from astropy.io.fits.verify import VerifyWarning
 
 from .errors import DataFileError, LqgDesignError
 
@@ -110,6 +111,18 @@ def file_sha256(path) -> str:
     except (OSError, TypeError) as exc:
         raise LqgDesignError(f"path {path!r} cannot be read for its SHA-256: {exc}") from None
     return digest.hexdigest()
+
+
+def set_card(header, key, value, comment) -> None:
+    """``header[key] = (value, comment)``, without the comment when the card cannot hold both
+    (astropy would truncate it with a warning, a long ``UNITS`` string for one)."""
+    header[key] = (value, comment)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", VerifyWarning)
+        try:
+            _ = header.cards[key].image         # formats the card: where astropy warns
+        except VerifyWarning:
+            header[key] = (value, "")
 
 
 # -- reading the toolbox's files ---------------------------------------------------------------

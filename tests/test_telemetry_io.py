@@ -478,3 +478,15 @@ def test_plain_arrays(tmp_path):
             load_plain_telemetry(tmp_path / "t.npy", **kwargs)
     with pytest.raises(LqgDesignError, match="must end in"):
         load_plain_telemetry(tmp_path / "t.txt", fs=500.0, delay=2)
+
+
+@pytest.mark.parametrize("n", [8, 50, 60, 100])
+def test_long_units_saved_without_warning(tmp_path, n):
+    # a units string too long for its comment: the card keeps the value, astropy stays quiet
+    tel = _telemetry(shape=(20, 2), units="m" * n)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        tel.save(tmp_path / "u.fits")
+        back = Telemetry.load(tmp_path / "u.fits")
+    assert back.units == tel.units
+    assert fits.getheader(tmp_path / "u.fits", "MEASUREMENTS")["BUNIT"] == tel.units

@@ -50,6 +50,7 @@ from .._files import (
     path_kind,
     read_fits,
     read_npz,
+    set_card,
 )
 from .._version import VERSION
 from ..errors import DataFileError, LqgDesignError
@@ -284,7 +285,8 @@ def _write_fits(header, mats, f) -> None:
         if isinstance(value, float) and key != "FS":
             # provenance: 15 significant digits always fit the 20-character value field
             value = float(f"{value:.15g}")
-        hdr[card] = (value, _COMMENTS.get(key, _COMMENTS.get(key.rstrip("0123456789"), "")))
+        set_card(hdr, card, value,
+                 _COMMENTS.get(key, _COMMENTS.get(key.rstrip("0123456789"), "")))
         if isinstance(value, float) and fits.Card.fromstring(hdr.cards[card].image).value \
                 != value:
             raise LqgDesignError(f"{key} = {value!r} cannot be stored exactly in a FITS header "

@@ -48,6 +48,7 @@ from .._files import (
     path_kind,
     read_fits,
     read_npz,
+    set_card,
 )
 from ..errors import DataFileError, LqgDesignError
 
@@ -136,7 +137,7 @@ def _write_fits(tel, f) -> None:
     hdr["DELAY"] = (tel.delay, "[frames] total loop delay")
     hdr["NSTEPS"] = (tel.n_steps, "number of frames recorded")
     hdr["NMODES"] = (tel.n_modes, "number of modes (columns)")
-    hdr["UNITS"] = (tel.units, "units of measurements and commands")
+    set_card(hdr, "UNITS", tel.units, "units of measurements and commands")
     for i, og in enumerate(tel.og_est, start=1):
         key = f"OGEST{i}" if i < 1000 else f"HIERARCH OGEST{i}"
         hdr[key] = (float(og), f"optical gain estimate, mode {i}")
@@ -147,7 +148,7 @@ def _write_fits(tel, f) -> None:
     for name, data, what in (("MEASUREMENTS", tel.measurements, "y_k, measurement of frame k"),
                              ("COMMANDS", tel.commands, "u_k, command at end of frame k")):
         hdu = fits.ImageHDU(np.ascontiguousarray(data, dtype=np.float64), name=name)
-        hdu.header["BUNIT"] = (tel.units, "data units")
+        set_card(hdu.header, "BUNIT", tel.units, "data units")
         hdu.header.add_comment(what)
         hdus.append(hdu)
     fits.HDUList(hdus).writeto(f, checksum=True)
