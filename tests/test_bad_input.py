@@ -315,3 +315,50 @@ def test_samples_up_to_the_limit_are_identified_right():
     np.testing.assert_allclose(big.innovation_cov, unit.innovation_cov * scale**2, rtol=1e-9)
     # and the coefficients are the AR(2) simulated (3000 samples: standard error ~0.01)
     np.testing.assert_allclose(np.ravel(unit.coeffs), [1.5, -0.8], atol=0.05)
+
+
+# ------------------------------------------------------------------ Strehl
+_IMG = np.outer([0.0, 1.0, 0.0], [0.0, 1.0, 0.0])
+
+
+@pytest.mark.parametrize("psf, psf_ref, match", [
+    # issue 16 item 12: empty images raised numpy's zero-size ValueError
+    (np.zeros((0, 0)), np.zeros((0, 0)), r"psf must be a non-empty image, got shape \(0, 0\)"),
+    (_IMG, np.zeros((3, 0)), "psf_ref must be a non-empty image"),
+    (np.zeros((3, 3)), _IMG, "psf must have a positive peak, got an all-zero image"),
+    (_IMG, np.zeros((3, 3)), "psf_ref must have a positive peak"),
+    (np.zeros((3, 3)), np.zeros((3, 3)), "psf must have a positive peak"),
+    (-_IMG, _IMG, "psf must be >= 0"),
+    (_IMG, _IMG - 0.5, "psf_ref must be >= 0"),
+    (_IMG, np.ones((3, 4)), "same shape"),
+    (_IMG, _IMG.T[None], "psf_ref must be a 2-D image"),
+    (np.ones(9), np.ones(9), r"psf must be a 2-D image, got shape \(9,\)"),
+    (1.0, 1.0, "psf must be a 2-D image"),
+    (np.full((3, 3), "x"), _IMG, "psf must be a real numeric array"),
+    (np.where(_IMG > 0, np.inf, 0.0), _IMG, "psf must not contain NaN or infinite"),
+    (_IMG * 1e300, _IMG * 1e-300, "normalised alike.*overflows"),
+])
+def test_strehl_from_psf_bad_images(psf, psf_ref, match):
+    with pytest.raises(lq.LqgDesignError, match=match):
+        lq.analysis.strehl_from_psf(psf, psf_ref)
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: lq.analysis.strehl_from_psf(_IMG, _IMG, transmission=0.0), "transmission"),
+    (lambda: lq.analysis.strehl_from_psf(_IMG, _IMG, transmission=np.nan), "transmission"),
+    (lambda: lq.analysis.marechal_strehl("ten", wavelength=2.2e-6), "wavefront_rms"),
+    (lambda: lq.analysis.marechal_strehl([1.0, -1.0], wavelength=2.2e-6), "wavefront_rms"),
+    (lambda: lq.analysis.marechal_strehl(1.0, wavelength=-2.2e-6), "wavelength"),
+    (lambda: lq.analysis.tip_tilt_strehl(np.inf, wavelength=2.2e-6, diameter=38.5), "variance"),
+    (lambda: lq.analysis.tip_tilt_strehl(1.0, wavelength=2.2e-6, diameter=np.inf), "diameter"),
+    (lambda: lq.analysis.tip_tilt_strehl(1.0, wavelength=1e-300, diameter=1e10),
+     r"lambda/D whose square is finite and > 0"),
+    (lambda: lq.analysis.tip_tilt_strehl(1.0, wavelength=1e300, diameter=1e-10),
+     r"lambda/D whose square is finite and > 0"),
+    (lambda: lq.analysis.strehl(np.ones(3), np.ones(2), wavelength=2.2e-6, diameter=38.5),
+     "wavefront_rms and tip_tilt_variance must have broadcastable shapes"),
+    (lambda: lq.analysis.strehl(1.0, -4.0, wavelength=2.2e-6, diameter=38.5), "variance"),
+])
+def test_strehl_functions_bad_arguments(call, match):
+    with pytest.raises(lq.LqgDesignError, match=match):
+        call()

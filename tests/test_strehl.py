@@ -1,6 +1,7 @@
 """Strehl ratio: Marechal and jitter terms against PSFs computed by FFT, the bench estimator."""
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -107,3 +108,34 @@ def test_bench_estimator():
 def test_strehl_bad_input(call, match):
     with pytest.raises(lq.LqgDesignError, match=match):
         call()
+
+
+def test_extreme_errors_give_the_strehl_limits_without_a_warning():
+    # an error of many waves or many lambda/D: exp(-x^2) and 1 / (1 + x^2) at x -> inf are 0
+    # (their squares overflow, which numpy used to report as a RuntimeWarning); no error, 1
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert marechal_strehl(1e300, wavelength=2.2e-6) == 0.0
+        assert tip_tilt_strehl(1e308, wavelength=2.2e-6, diameter=38.5) == 0.0
+        assert marechal_strehl(0.0, wavelength=1e-300) == 1.0
+        np.testing.assert_array_equal(
+            strehl([0.0, 1e300], [0.0, 0.0], wavelength=2.2e-6, diameter=38.5), [1.0, 0.0])
+    # one value per case, or one for all: broadcast like numpy
+    both = strehl([100.0, 200.0], 4.0, wavelength=2.2e-6, diameter=38.5)
+    np.testing.assert_allclose(both, [strehl(100.0, 4.0, wavelength=2.2e-6, diameter=38.5),
+                                      strehl(200.0, 4.0, wavelength=2.2e-6, diameter=38.5)],
+                               rtol=1e-15)
+
+
+def test_bench_estimator_on_real_images_of_any_scale():
+    # the estimator is a ratio of peaks: the same two FFT images in any units give the same
+    # Strehl (the peaks of a 0.3 rad screen over the flat pupil's, over T), while their
+    # flux differs by the 1e250 and 1e-250 factors
+    pupil = _pupil()
+    rng = np.random.default_rng(2)
+    screen = 0.3 * rng.standard_normal(pupil.shape) * pupil
+    img, ref = _psf(pupil, screen), _psf(pupil, 0 * screen)
+    expected = img.max() / ref.max() / 0.85
+    for scale in (1e-250, 1.0, 1e250):
+        assert strehl_from_psf(img * scale, ref * scale).strehl == pytest.approx(expected,
+                                                                                 rel=1e-14)

@@ -50,7 +50,8 @@ def marechal_strehl(wavefront_rms, *, wavelength) -> np.ndarray:
     """
     sigma = _nonnegative("wavefront_rms", wavefront_rms)
     lam = v.positive("wavelength", wavelength)
-    return np.exp(-(2 * np.pi * sigma * 1e-9 / lam) ** 2)
+    with np.errstate(over="ignore"):       # an error of many waves: exp(-inf) = 0, its limit
+        return np.exp(-(2 * np.pi * sigma * 1e-9 / lam) ** 2)
 
 
 def tip_tilt_strehl(variance, *, wavelength, diameter) -> np.ndarray:
@@ -75,8 +76,16 @@ def tip_tilt_strehl(variance, *, wavelength, diameter) -> np.ndarray:
     0.758
     """
     var = _nonnegative("variance", variance)
-    lod = v.positive("wavelength", wavelength) / v.positive("diameter", diameter) * MAS_PER_RAD
-    return 1.0 / (1.0 + np.pi**2 / 2 * var / lod**2)
+    lam, diam = v.positive("wavelength", wavelength), v.positive("diameter", diameter)
+    with np.errstate(over="ignore", under="ignore"):
+        lod = np.float64(lam) / np.float64(diam) * MAS_PER_RAD
+        lod2 = lod * lod
+    if not (np.isfinite(lod2) and lod2 > 0):
+        raise LqgDesignError(
+            f"wavelength / diameter must give a lambda/D whose square is finite and > 0 in "
+            f"mas^2, got {wavelength!r} m / {diameter!r} m = {lod:.3g} mas")
+    with np.errstate(over="ignore"):       # a jitter of many lambda/D: 1 / inf = 0, its limit
+        return 1.0 / (1.0 + np.pi**2 / 2 * var / lod2)
 
 
 def strehl(wavefront_rms, tip_tilt_variance, *, wavelength, diameter) -> np.ndarray:
@@ -93,8 +102,15 @@ def strehl(wavefront_rms, tip_tilt_variance, *, wavelength, diameter) -> np.ndar
     diameter : float
         Telescope diameter in m (> 0).
     """
-    return (marechal_strehl(wavefront_rms, wavelength=wavelength)
-            * tip_tilt_strehl(tip_tilt_variance, wavelength=wavelength, diameter=diameter))
+    high = marechal_strehl(wavefront_rms, wavelength=wavelength)
+    jitter = tip_tilt_strehl(tip_tilt_variance, wavelength=wavelength, diameter=diameter)
+    try:
+        np.broadcast_shapes(high.shape, jitter.shape)
+    except ValueError:
+        raise LqgDesignError(
+            f"wavefront_rms and tip_tilt_variance must have broadcastable shapes (one value, or "
+            f"one per case), got {high.shape} and {jitter.shape}") from None
+    return high * jitter
 
 
 @dataclass(frozen=True)
@@ -126,25 +142,36 @@ def strehl_from_psf(psf, psf_ref, *, transmission: float = PHASE_PLATE_TRANSMISS
     Parameters
     ----------
     psf : 2-D array
-        The measured PSF image (finite, >= 0).
+        The measured PSF image (finite, >= 0, not empty, not all zero).
     psf_ref : 2-D array
-        The reference (diffraction-limited) image (finite, >= 0, not all zero).
+        The reference (diffraction-limited) image, of the same shape (finite, >= 0, not
+        all zero).
     transmission : float
         Transmission ``T`` of the optics in the measured beam only, in (0, 1].
     """
-    images = []
+    peaks = []
     for name, img in (("psf", psf), ("psf_ref", psf_ref)):
+        if v._is_numeric(img) and np.ndim(img) != 2:
+            raise LqgDesignError(f"{name} must be a 2-D image, got shape {np.shape(img)}")
         arr = v.matrix(name, img)
+        if arr.size == 0:
+            raise LqgDesignError(f"{name} must be a non-empty image, got shape {arr.shape}")
         if np.any(arr < 0):
             raise LqgDesignError(f"{name} must be >= 0 everywhere (an image)")
-        images.append(arr)
-    if images[0].shape != images[1].shape:
+        # an image without light has no peak to compare: a dead camera or a closed shutter
+        if np.max(arr) <= 0:
+            raise LqgDesignError(f"{name} must have a positive peak, got an all-zero image")
+        peaks.append(float(np.max(arr)))
+    if np.shape(psf) != np.shape(psf_ref):
         raise LqgDesignError(f"psf and psf_ref must have the same shape (same sampling), got "
-                             f"{images[0].shape} and {images[1].shape}")
+                             f"{np.shape(psf)} and {np.shape(psf_ref)}")
     t = v.positive("transmission", transmission)
     if t > 1:
         raise LqgDesignError(f"transmission must be in (0, 1], got {transmission!r}")
-    peak_ref = float(np.max(images[1]))
-    if peak_ref <= 0:
-        raise LqgDesignError("psf_ref must have a positive peak")
-    return BenchStrehl(float(np.max(images[0])) / (peak_ref * t))
+    with np.errstate(over="ignore"):
+        sr = np.float64(peaks[0]) / (np.float64(peaks[1]) * t)
+    if not np.isfinite(sr):
+        raise LqgDesignError(
+            f"psf and psf_ref must be normalised alike: the peak ratio {peaks[0]:.3g} / "
+            f"({peaks[1]:.3g} x {t:g}) overflows")
+    return BenchStrehl(float(sr))
