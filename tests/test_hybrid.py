@@ -1,5 +1,7 @@
 """The hybrid controller: block-diagonal, and every part of the toolbox takes it."""
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -194,3 +196,66 @@ def test_design_hybrid_bad_input():
     hyb = lq.tune.design_hybrid(pol, fs=FS, lqg_modes=[], noise_var=1.0, og_range=(0.5, 2.0))
     assert hyb.designs == () and hyb.gains.shape == (3,)
     assert all(m.og_range[1] > 2.0 for m in lq.margins(hyb.controller, LOOP))
+
+
+@pytest.mark.parametrize("n_modes", [1, 2, 5])
+def test_design_hybrid_for_one_to_n_modes(n_modes):
+    # issue 16, item 1: the default lqg_modes are the tip-tilt columns the record has, so a
+    # one-mode record (1-D) gets its mode under LQG; each LQG block is design() on its column
+    tt = V(1.5, 0.4, 6.0, fs=FS) + V(37.0, 0.002, 3.0, fs=FS)
+    model = lq.DisturbanceModel.stack([tt] * min(n_modes, 2)
+                                      + [V(0.7, 0.7, 5.0, fs=FS)] * (n_modes - 2))
+    rng = np.random.default_rng(10 + n_modes)
+    n = 4000
+    pol = model.simulate(n, seed=rng) + 0.4 * rng.standard_normal((n, n_modes))
+    if n_modes == 1:
+        pol = pol[:, 0]
+    opts = {"fs": FS, "noise_var": 0.16, "orders": (4, 8), "fudges": (1.0, 3.0), "fine": False}
+    hyb = lq.tune.design_hybrid(pol, **opts)
+    lqg_modes = tuple(range(min(n_modes, 2)))
+    assert hyb.lqg_modes == lqg_modes
+    assert hyb.integrator_modes == tuple(range(len(lqg_modes), n_modes))
+    assert hyb.controller.ninputs == hyb.controller.noutputs == n_modes
+    assert hyb.predicted_variance.shape == (n_modes,)
+    z = np.exp(2j * np.pi * np.array([0.5, 37.0]) / FS)
+    cols = pol.reshape(n, -1)
+    for i in lqg_modes:
+        alone = lq.design(cols[:, i], **{**opts, "noise_var": 0.16})
+        np.testing.assert_allclose(np.asarray(hyb.controller(z)).reshape(n_modes, n_modes, -1)
+                                   [i, i], np.ravel(alone.controller(z)), rtol=1e-8)
+    exact = lq.residual_variance(hyb.controller, model, LOOP, 0.16)
+    assert np.all(np.isfinite(exact))
+
+
+def test_design_hybrid_repairs_the_record_once():
+    # glitches on an LQG mode and on an integrator mode: one warning for the record, and
+    # the integrator's replayed gain is the clean record's (the repair replaces 2 of 6000
+    # samples by their interpolation; measured gain change 8e-5 relative, against 0.02
+    # instead of 0.33 without the repair)
+    tt = V(1.5, 0.4, 6.0, fs=FS) + V(37.0, 0.002, 3.0, fs=FS)
+    model = lq.DisturbanceModel.stack([tt, tt, V(0.7, 0.7, 5.0, fs=FS)])
+    rng = np.random.default_rng(21)
+    n = 6000
+    clean = model.simulate(n, seed=rng) + 0.4 * rng.standard_normal((n, 3))
+    pol = clean.copy()
+    pol[1000, 0] = 1e6
+    pol[2000, 2] = -1e6
+    opts = {"fs": FS, "noise_var": 0.16, "orders": (4, 8), "fudges": (1.0, 3.0), "fine": False}
+    ref = lq.tune.design_hybrid(clean, **opts)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        hyb = lq.tune.design_hybrid(pol, **opts)
+    (w,) = [w for w in caught if issubclass(w.category, lq.OutlierWarning)]
+    assert "2 outlying samples in modes 0, 2" in str(w.message)
+    assert "frames 1000, 2000" in str(w.message)
+    np.testing.assert_allclose(hyb.gains, ref.gains, rtol=1e-3)
+    exact = lq.residual_variance(hyb.controller, model, LOOP, 0.16)
+    best = lq.residual_variance(ref.controller, model, LOOP, 0.16)
+    # the LQG blocks on the repaired column: the clean record's design to within 1 %
+    # (measured 5e-5)
+    np.testing.assert_array_less(exact, 1.01 * best)
+    # refused like design(): a step names the frame and the mode
+    step = clean.copy()
+    step[3000:, 2] += 50.0
+    with pytest.raises(lq.LqgDesignError, match="pol mode 2 jumps at frame 3000"):
+        lq.tune.design_hybrid(step, **opts)

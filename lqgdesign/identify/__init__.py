@@ -1,5 +1,6 @@
 """Identification of POL disturbance models: AR, subspace, refinement, noise, diagnostics;
-and of the loop's hardware: the optical gain (probe) and a mirror's bandwidth (sine test).
+and of the loop's hardware: the optical gain (probe) and a mirror's bandwidth (sine test);
+and the glitches of a record (``find_outliers``, ``repair_outliers``).
 
 The identification functions work from the POL measurement sequence ``pol``
 (disturbance plus white measurement noise, shape (n_steps,) or (n_steps, n_modes)),
@@ -26,6 +27,16 @@ from ._diagnostics import (
 from ._noise import NOISE_MIN_STEPS, noise_variance
 from ._optical_gain import OpticalGainEstimate, optical_gain
 from ._order import SELECT_ORDER_HOLDOUT, OrderSelectionResult, select_order
+from ._outliers import (
+    OUTLIER_AR_ORDER,
+    OUTLIER_BLOCK,
+    OUTLIER_MAX_BURST,
+    OUTLIER_MAX_FRACTION,
+    OUTLIER_MIN_STEPS,
+    OUTLIER_THRESHOLD,
+    find_outliers,
+    repair_outliers,
+)
 from ._refine import REFINE_HOLDOUT, RefineResult, refine
 from ._result import IdentificationResult
 from ._sine_test import (
@@ -54,12 +65,16 @@ from ._subspace import (
 
 __all__ = [
     "AR_METHODS", "MAX_AXIS_MISMATCH", "MAX_RADIUS", "MIN_FRAMES", "MIN_PERIODS", "MIN_SNR",
-    "NOISE_MIN_STEPS", "REFINE_HOLDOUT", "SELECT_ORDER_HOLDOUT", "SINE_TEST_MODELS",
+    "NOISE_MIN_STEPS", "OUTLIER_AR_ORDER", "OUTLIER_BLOCK", "OUTLIER_MAX_BURST",
+    "OUTLIER_MAX_FRACTION", "OUTLIER_MIN_STEPS", "OUTLIER_THRESHOLD", "REFINE_HOLDOUT",
+    "SELECT_ORDER_HOLDOUT", "SINE_TEST_MODELS",
     "WEIGHTINGS", "ArResult", "OpticalGainEstimate", "SineTest",
     "IdentificationResult", "IdentificationWarning", "LjungBox", "NoiseRemovalResult",
     "OrderSelectionResult", "RefineResult", "StabilityCorrection", "SubspaceResult", "aic",
-    "ar", "bic", "count_params", "default_horizon", "innovations", "ljung_box",
+    "ar", "bic", "count_params", "default_horizon", "find_outliers", "innovations",
+    "ljung_box",
     "noise_variance", "optical_gain", "prediction_error", "refine", "remove_noise",
+    "repair_outliers",
     "select_order", "simulate_sine_test", "sine_test",
     "stabilize_roots", "stable_least_squares", "subspace", "subspace_singular_values",
 ]

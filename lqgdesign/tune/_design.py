@@ -1,6 +1,14 @@
 """One-call data-driven LQG design: order, horizon and fudge search scored on held-out data.
 
 Pipeline
+    0. Glitches (a bad frame, a cosmic ray, a lost frame filled with garbage) are found
+       by :func:`lqgdesign.identify.find_outliers` (an abnormal frame-to-frame change,
+       more than 8 robust sigmas of the first difference, and back) and replaced by
+       least-squares AR interpolation (:func:`lqgdesign.identify.repair_outliers`), with
+       one :class:`lqgdesign.OutlierWarning` that counts them and names the frames; a
+       record whose glitches cannot be repaired (a step, a burst longer than
+       :data:`lqgdesign.identify.OUTLIER_MAX_BURST` frames, more than 1 % of the frames)
+       is refused, naming the frames. A record without outliers is used as it is.
     1. ``pol`` (POL measurement ``p = d + n``, or a Telemetry that reconstructs it)
        is split in time: the first ``1 - holdout`` trains, the rest is
        held out. The noise variance, if not given, is estimated from the whole
@@ -57,6 +65,7 @@ from ..controllers import lqg
 from ..errors import LqgDesignError, RiccatiError
 from ..identify import ar, default_horizon, noise_variance, remove_noise, subspace
 from ..identify import refine as refine_model
+from ..identify._outliers import _repair_record
 from ..loop import Loop
 from ..models import DisturbanceModel
 from ..telemetry import Telemetry
@@ -252,9 +261,16 @@ def design(pol, *, fs=None, delay=None, noise_var=None, orders=None, fudges=None
     Raises
     ------
     LqgDesignError
-        Too short, NaN/inf or constant data, ``fs <= 0``, ``delay < 1``,
+        Too short, NaN/inf or constant data, glitches that cannot be repaired (step
+        0 of the module docstring), ``fs <= 0``, ``delay < 1``,
         ``noise_var <= 0``, orders < 1, fudges <= 0, an unknown method,
         ``holdout`` outside [0.1, 0.9], or no candidate that could be built.
+
+    Warns
+    -----
+    OutlierWarning
+        Outlying samples were repaired (how many, and the first frames: rows of an
+        array ``pol``, frames of a Telemetry).
 
     Examples
     --------
@@ -276,6 +292,14 @@ def design(pol, *, fs=None, delay=None, noise_var=None, orders=None, fudges=None
     """
     t_start = time.perf_counter()
     data, fs, delay = _input(pol, fs, delay)
+    return _design(data, fs=fs, delay=delay, noise_var=noise_var, orders=orders,
+                   fudges=fudges, method=method, refine=refine, holdout=holdout,
+                   progress=progress, fine=fine, og_range=og_range, t_start=t_start)
+
+
+def _design(data, *, fs, delay, noise_var, orders, fudges, method, refine, holdout, progress,
+            fine, og_range, t_start) -> Design:
+    """:func:`design` on the checked, repaired and centred 2-D POL ``data``."""
     m = data.shape[1]
     if method not in DESIGN_METHODS:
         raise LqgDesignError(f"method must be one of {DESIGN_METHODS}, got {method!r}")
@@ -541,20 +565,28 @@ def _between(grid, best):
 
 
 # ---------------------------------------------------------------------- inputs
-def _input(pol, fs, delay):
-    """The POL array (2-D, mean removed), fs and delay, from an array or a Telemetry."""
+def _input(pol, fs, delay, *, stacklevel=4):
+    """The POL array (2-D, outliers repaired, mean removed), fs and delay, from an array or
+    a Telemetry; an :class:`~lqgdesign.errors.OutlierWarning` (at ``stacklevel``) when
+    outliers were repaired (:func:`lqgdesign.identify.find_outliers`)."""
+    name, offset = "pol", 0
     if isinstance(pol, Telemetry):
         t_fs, t_delay = pol.fs, pol.delay
         if fs is not None and abs(v.positive("fs", fs) - t_fs) > 1e-9 * t_fs:
             raise LqgDesignError(f"fs ({fs}) must match the telemetry's fs ({t_fs:g} Hz)")
         if delay is not None and v.integer("delay", delay, minimum=1) != t_delay:
             raise LqgDesignError(f"delay ({delay}) must match the telemetry's delay ({t_delay})")
+        # POL row i is p_{i + delay}: name the telemetry's frames
         fs, delay, pol = t_fs, t_delay, pol.pol()
+        name, offset = "telemetry POL", t_delay
     if fs is None:
         raise LqgDesignError("fs must be given (the frame rate in Hz, > 0) for an array pol")
     fs = v.positive("fs", fs)
     delay = v.integer("delay", 2 if delay is None else delay, minimum=1)
-    return v.centred_series("pol", pol, min_length=DESIGN_MIN_STEPS), fs, delay
+    data = v.series("pol", pol, min_length=DESIGN_MIN_STEPS)
+    # before the mean is removed: one 1e300 sample would take every other sample's digits
+    data = _repair_record(data, name=name, offset=offset, stacklevel=stacklevel)
+    return v.centred_series("pol", data, min_length=DESIGN_MIN_STEPS), fs, delay
 
 
 def _noise_var(data, fs, noise_var) -> np.ndarray:

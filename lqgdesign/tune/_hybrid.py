@@ -31,7 +31,7 @@ from ..controllers import controller_matrices, hybrid, integrator
 from ..controllers._base import as_statespace
 from ..errors import LqgDesignError
 from ..loop import Loop
-from ._design import Design, _input, _noise_var, _progress, design
+from ._design import DESIGN_HOLDOUT, Design, _design, _input, _noise_var, _progress
 from ._gain import largest_stable_gain, scan_and_refine
 from ._robust import check_og_range
 
@@ -87,14 +87,17 @@ class HybridDesign:
     time: float
 
 
-def design_hybrid(pol, *, fs=None, delay=None, lqg_modes=(0, 1), leak=HYBRID_LEAK,
+def design_hybrid(pol, *, fs=None, delay=None, lqg_modes=None, leak=HYBRID_LEAK,
                   noise_var=None, orders=None, fudges=None, method: str = "subspace",
                   fine: bool = True, og_range=None, progress=None,
                   jobs: int = 1) -> HybridDesign:
     """LQG on ``lqg_modes`` and tuned leaky integrators on the other modes, from POL data.
 
-    The LQG modes are designed one by one by :func:`design` (with ``orders``, ``fudges``,
-    ``method``, ``fine`` and ``og_range``). Each integrator mode ``i`` gets the gain
+    The record's glitches are found and repaired once, as :func:`design` does (one
+    :class:`lqgdesign.OutlierWarning`, or a refusal naming the frames), before the noise
+    estimate, the LQG designs and the integrator replays. The LQG modes are designed one
+    by one by :func:`design` (with ``orders``, ``fudges``, ``method``, ``fine`` and
+    ``og_range``). Each integrator mode ``i`` gets the gain
     ``g`` minimising ``replay_variance(integrator(g, leak), pol_i)`` over the whole
     record (the first ``delay`` + 100 frames warm the loop up): :data:`HYBRID_GAIN_GRID`
     gains scanned in the stable interval ``(0, g_max)``, the best refined by bounded
@@ -103,16 +106,17 @@ def design_hybrid(pol, *, fs=None, delay=None, lqg_modes=(0, 1), leak=HYBRID_LEA
 
     Parameters
     ----------
-    pol : (n_steps, n_modes) array, or Telemetry
-        POL measurements of every mode (``n_steps >= 1024``), or a
+    pol : (n_steps,) or (n_steps, n_modes) array, or Telemetry
+        POL measurements of every mode (``n_steps >= 1024``; one mode or more), or a
         :class:`lqgdesign.telemetry.Telemetry` (its ``.pol()``, ``.fs`` and ``.delay``).
     fs : float
         Frame rate in Hz (> 0; required for an array, must match a Telemetry's).
     delay : int
         Loop delay in frames (>= 1; default 2, or the Telemetry's).
-    lqg_modes : sequence of int
+    lqg_modes : sequence of int, optional
         Columns of ``pol`` (0-based, distinct) controlled by an LQG; may be empty.
-        Default (0, 1): tip and tilt.
+        Default None: the tip-tilt columns that exist, (0, 1) for two modes or more,
+        (0,) for a one-mode record (its one mode under LQG).
     leak : float
         Leak of the integrators, in (0, 1]. Default :data:`HYBRID_LEAK`.
     noise_var : float or (n_modes,) array, optional
@@ -145,6 +149,11 @@ def design_hybrid(pol, *, fs=None, delay=None, lqg_modes=(0, 1), leak=HYBRID_LEA
         What :func:`design` raises, ``lqg_modes`` naming a column that does not exist
         (or twice), ``leak`` outside (0, 1], or an estimated noise variance that is
         not finite and > 0.
+
+    Warns
+    -----
+    OutlierWarning
+        Outlying samples were repaired (once for the record, as :func:`design` says).
     """
     t_start = time.perf_counter()
     data, fs, delay = _input(pol, fs, delay)
@@ -160,8 +169,10 @@ def design_hybrid(pol, *, fs=None, delay=None, lqg_modes=(0, 1), leak=HYBRID_LEA
     loop = Loop(fs, delay)
 
     jobs = min(v.integer("jobs", jobs, minimum=1), max(len(lqg_set), 1), os.cpu_count() or 1)
-    tasks = [(data[:, i], {"fs": fs, "delay": delay, "noise_var": nv[i], "orders": orders,
-                           "fudges": fudges, "method": method, "fine": fine, "og_range": rng})
+    # the repaired, centred column: design()'s search without a second outlier pass
+    tasks = [(data[:, [i]], {"fs": fs, "delay": delay, "noise_var": nv[i], "orders": orders,
+                             "fudges": fudges, "method": method, "refine": False,
+                             "holdout": DESIGN_HOLDOUT, "fine": fine, "og_range": rng})
              for i in lqg_set]
     designs: list[Design] = []
     if jobs > 1:
@@ -174,7 +185,8 @@ def design_hybrid(pol, *, fs=None, delay=None, lqg_modes=(0, 1), leak=HYBRID_LEA
                 say(f"mode {i}: LQG order {des.order}, fudge {des.fudge:.3g}")
     else:
         for i, (pol_i, options) in zip(lqg_set, tasks, strict=True):
-            des = design(pol_i, **options, progress=lambda msg, i=i: say(f"mode {i}: {msg}"))
+            des = _design(pol_i, **options, progress=lambda msg, i=i: say(f"mode {i}: {msg}"),
+                          t_start=time.perf_counter())
             designs.append(des)
             say(f"mode {i}: LQG order {des.order}, fudge {des.fudge:.3g}")
     gains, predicted = np.empty(len(rest)), np.empty(m)
@@ -202,11 +214,13 @@ def _design_one(task):
     its controller (a control.StateSpace does not pickle) and the controller's matrices."""
     pol, options = task
     with threadpool_limits(limits=1):
-        des = design(pol, **options)
+        des = _design(pol, **options, progress=None, t_start=time.perf_counter())
     return dataclasses.replace(des, controller=None), controller_matrices(des.controller)
 
 
 def _lqg_modes(lqg_modes, m) -> tuple:
+    if lqg_modes is None:
+        return tuple(range(min(2, m)))          # tip and tilt, those the record has
     idx = np.atleast_1d(np.asarray(lqg_modes, dtype=object))
     what = f"lqg_modes must be distinct integers in [0, {m - 1}] (columns of pol)"
     if idx.ndim != 1:

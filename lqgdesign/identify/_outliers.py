@@ -1,0 +1,337 @@
+"""Outlying samples (glitches) of a POL record: detection and repair.
+
+Real-time-computer telemetry has glitches: a bad frame, a cosmic ray on the detector, a
+lost frame filled with garbage (sometimes several in a row). One sample of 1e6 in a
+record of unit noise raises every second moment the identification uses by 1e12 / n
+and wrecks the design, so :func:`lqgdesign.tune.design` finds and repairs them first.
+
+Detection
+    Per mode, from the first difference ``Delta_j = x_{j+1} - x_j`` of the record. Its
+    robust scale is ``sigma = 1.4826 median_j |Delta_j|`` (1.4826 makes the median
+    absolute value the standard deviation of a Gaussian; ``Delta`` of a stationary
+    record has zero mean, so no centre is subtracted, which also keeps a line at the
+    Nyquist rate, whose differences take two values, from a zero scale). A
+    non-stationary record (a vibration that grows, a gust) would make its loud part
+    look outlying against the whole record's scale, so the scale at difference ``j``
+    is the largest of ``sigma`` and of the same statistic over the block of
+    :data:`OUTLIER_BLOCK` differences holding ``j`` and over its two neighbours. A
+    difference is abnormal when ``|Delta_j| > threshold * scale_j``, with the
+    threshold :data:`OUTLIER_THRESHOLD` (8). A glitch is an excursion: an abnormal
+    jump away from the signal followed, within :data:`OUTLIER_MAX_BURST` frames, by an
+    abnormal jump back to within ``threshold * scale * L`` of the level it left (``L``
+    frames spanned); its samples are the outliers. An excursion at either end of the
+    record needs no jump on its outer side. A jump that does not come back (a step,
+    or a burst longer than :data:`OUTLIER_MAX_BURST` frames), or outliers on more than
+    :data:`OUTLIER_MAX_FRACTION` of a mode's frames, cannot be told from the signal or
+    repaired sensibly: the record is refused, naming the frames.
+
+    Why 8: on clean records the largest ``|Delta_j| / scale_j`` stays below 5 (the
+    MICADO scenarios at magnitudes 6 to 16 with their noise, damped lines at 20 to 249
+    Hz, pure lines up to the Nyquist rate: 4.7 at most, over 10 s records), as it must
+    for near-Gaussian differences (a Gaussian sample of a million differences exceeds
+    5.3 sigma about once; 8 sigma has a probability of 1e-15 per sample). The margin
+    up to 8 leaves room for heavier tails than Gaussian. A glitch missed below it adds
+    at most ``(8 scale)^2 / n`` per glitch to the record's variance.
+
+Repair
+    The outliers are replaced by least-squares AR interpolation: an AR model of order
+    :data:`OUTLIER_AR_ORDER` is fitted to the record by forward-backward least squares
+    on the prediction-error equations that involve no outlier, and the outlying values
+    are the ones minimising the sum of the squared forward and backward prediction
+    errors of the whole record (a linear least-squares problem in the missing values;
+    A. J. E. M. Janssen, R. N. J. Veldhuis and L. B. Vries, IEEE Trans. Acoust. Speech
+    Signal Process. 34 (1986) 317). That is the conditional mean of the missing
+    samples under the model, so the repair does not bias the spectrum the
+    identification sees, as a constant or a straight-line fill would at the
+    vibration lines: only the missing samples' own unpredictable part (their share
+    of the noise) is absent, a bias of at most :data:`OUTLIER_MAX_FRACTION` on the
+    noise variance. The backward errors determine samples at the record's ends.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from .. import _validate as v
+from ..errors import LqgDesignError, OutlierWarning
+
+__all__ = ["OUTLIER_AR_ORDER", "OUTLIER_BLOCK", "OUTLIER_MAX_BURST", "OUTLIER_MAX_FRACTION",
+           "OUTLIER_MIN_STEPS", "OUTLIER_THRESHOLD", "find_outliers", "repair_outliers"]
+
+#: abnormal frame-to-frame change, in robust sigmas of the first difference
+OUTLIER_THRESHOLD = 8.0
+#: longest run of consecutive bad frames repaired (frames)
+OUTLIER_MAX_BURST = 10
+#: largest fraction of a mode's frames that may be repaired
+OUTLIER_MAX_FRACTION = 0.01
+#: differences per block of the local scale
+OUTLIER_BLOCK = 256
+#: order of the AR model of the interpolation (fewer for short records: n_steps // 16)
+OUTLIER_AR_ORDER = 32
+#: shortest record accepted (samples)
+OUTLIER_MIN_STEPS = 64
+#: 1 / Phi^-1(3/4): the median absolute value of a Gaussian times this is its sigma
+_MAD_TO_SIGMA = 1.482602218505602
+#: frames named in a message
+_SHOWN = 6
+#: most windows of the record the interpolation's AR model is fitted on
+_FIT_WINDOWS = 20_000
+
+
+def find_outliers(pol, *, threshold=OUTLIER_THRESHOLD) -> np.ndarray:
+    """The outlying samples (glitches) of a record, per mode (see the module docstring).
+
+    A difference ``Delta_j = x_{j+1} - x_j`` is abnormal when
+    ``|Delta_j| > threshold * s_j``, ``s_j = 1.4826 max(median |Delta|, the same over
+    the blocks of 256 differences at and around j)``; an outlier is a sample inside an
+    abnormal jump away and an abnormal jump back (at most :data:`OUTLIER_MAX_BURST`
+    frames apart), or between such a jump and the end of the record.
+
+    Parameters
+    ----------
+    pol : (n_steps,) or (n_steps, n_modes) array
+        The record (POL measurements), finite, ``n_steps >= 64``.
+    threshold : float
+        Abnormal change in robust sigmas of the first difference (> 0; default
+        :data:`OUTLIER_THRESHOLD`).
+
+    Returns
+    -------
+    bool array, the shape of ``pol``
+        True at the outlying samples.
+
+    Raises
+    ------
+    LqgDesignError
+        Bad input, or glitches that cannot be repaired: a jump that does not come back
+        within :data:`OUTLIER_MAX_BURST` frames (a step, or a longer burst), or outliers
+        on more than :data:`OUTLIER_MAX_FRACTION` of a mode's frames; the message names
+        the frames.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lqgdesign.identify import find_outliers
+    >>> x = np.random.default_rng(0).standard_normal(1000)
+    >>> x[[10, 500, 501]] = [40.0, -1e6, -1e6]
+    >>> np.flatnonzero(find_outliers(x)).tolist()
+    [10, 500, 501]
+    """
+    x = _record(pol)
+    t = v.positive("threshold", threshold)
+    return _find(x, t, "pol", 0).reshape(np.shape(pol))
+
+
+def repair_outliers(pol, *, mask=None, threshold=OUTLIER_THRESHOLD) -> np.ndarray:
+    """A copy of the record with its outliers replaced by least-squares AR interpolation.
+
+    Per mode, with ``c = (1, -a_1, .., -a_p)`` the prediction-error filter of an AR(p)
+    model fitted to the record (``p = min(32, n_steps // 16)``, forward-backward least
+    squares on the equations free of outliers), the missing values ``z`` minimise
+
+        sum_t (sum_i c_i x_{t-i})^2 + sum_t (sum_i c_i x_{t+i})^2
+
+    over every t where the sums are defined, the known samples held fixed.
+
+    Parameters
+    ----------
+    pol : (n_steps,) or (n_steps, n_modes) array
+        The record, finite, ``n_steps >= 64``.
+    mask : bool array of the shape of ``pol``, optional
+        The samples to replace; default ``find_outliers(pol, threshold=threshold)``. At
+        most :data:`OUTLIER_MAX_FRACTION` of each mode's samples.
+    threshold : float
+        Passed to :func:`find_outliers` when ``mask`` is None (> 0).
+
+    Returns
+    -------
+    float array, the shape of ``pol``
+        The record with the masked samples replaced (the others unchanged).
+
+    Raises
+    ------
+    LqgDesignError
+        What :func:`find_outliers` raises, or a mask of the wrong shape or type or
+        covering too many samples.
+    """
+    x = _record(pol)
+    if mask is None:
+        bad = find_outliers(x, threshold=threshold)
+    else:
+        bad = np.asarray(mask)
+        if bad.dtype != bool or bad.shape != np.shape(pol):
+            raise LqgDesignError(
+                f"mask must be a boolean array of the shape of pol {np.shape(pol)}, got "
+                f"{bad.dtype} of shape {bad.shape}")
+        bad = bad.reshape(x.shape)
+        limit = _limit(x.shape[0])
+        for i in range(x.shape[1]):
+            if bad[:, i].sum() > limit:
+                raise LqgDesignError(
+                    f"mask must cover at most {OUTLIER_MAX_FRACTION:.0%} of a mode's samples "
+                    f"({limit} of {x.shape[0]}), got {int(bad[:, i].sum())} in mode {i}")
+    out = x.copy()
+    for i in np.flatnonzero(bad.any(axis=0)):
+        out[:, i] = _interpolate(x[:, i], bad[:, i])
+    return out.reshape(np.shape(pol))
+
+
+# ------------------------------------------------------------------ for design()
+def _repair_record(data, *, name="pol", offset=0, stacklevel=3):
+    """``data`` (2-D, finite) with its outliers repaired, warning once if there were any.
+
+    ``offset`` is added to the row numbers named in the messages (a Telemetry's POL row
+    ``i`` is its frame ``i + delay``). Returns ``data`` itself when nothing was found.
+    """
+    bad = _find(data, OUTLIER_THRESHOLD, name, offset)
+    if not bad.any():
+        return data
+    fixed = repair_outliers(data, mask=bad)
+    rows = np.flatnonzero(bad.any(axis=1)) + offset
+    modes = np.flatnonzero(bad.any(axis=0))
+    n = int(bad.sum())
+    where = "" if data.shape[1] == 1 else f" in mode{'s' if modes.size > 1 else ''} " + \
+        ", ".join(str(m) for m in modes)
+    warnings.warn(
+        f"{name}: {n} outlying sample{'s' if n > 1 else ''}{where} repaired by AR "
+        f"interpolation (frame{'s' if rows.size > 1 else ''} {_list(rows)}; more than "
+        f"{OUTLIER_THRESHOLD:g} robust sigmas of the frame-to-frame change from their "
+        "neighbours, see lqgdesign.identify.find_outliers)",
+        OutlierWarning, stacklevel=stacklevel)
+    return fixed
+
+
+# ------------------------------------------------------------------ internals
+def _record(pol) -> np.ndarray:
+    x = v.series("pol", pol, min_length=OUTLIER_MIN_STEPS)
+    if np.ndim(pol) > 2:
+        raise LqgDesignError(f"pol must have shape (n_steps,) or (n_steps, n_modes), got "
+                             f"{np.shape(pol)}")
+    return x
+
+
+def _limit(n: int) -> int:
+    return max(1, int(OUTLIER_MAX_FRACTION * n))
+
+
+def _list(frames) -> str:
+    frames = [int(f) for f in frames]
+    text = ", ".join(str(f) for f in frames[:_SHOWN])
+    return text + (f" and {len(frames) - _SHOWN} more" if len(frames) > _SHOWN else "")
+
+
+def _find(x: np.ndarray, t: float, name: str, offset: int) -> np.ndarray:
+    """The outlier mask of the 2-D record ``x``; messages name ``name`` and frames + offset."""
+    m = x.shape[1]
+    return np.column_stack([_mode_outliers(x[:, i], t, name if m == 1 else f"{name} mode {i}",
+                                           offset) for i in range(m)])
+
+
+def _scale(dx: np.ndarray) -> np.ndarray:
+    """Robust scale at each difference: the largest of the global and local ones."""
+    a = np.abs(dx)
+    s = _MAD_TO_SIGMA * np.median(a)
+    n_blocks = max(1, a.size // OUTLIER_BLOCK)
+    edges = np.linspace(0, a.size, n_blocks + 1).astype(int)
+    local = _MAD_TO_SIGMA * np.array([np.median(a[lo:hi])
+                                      for lo, hi in zip(edges[:-1], edges[1:], strict=True)])
+    padded = np.concatenate([[0.0], local, [0.0]])
+    around = np.maximum(np.maximum(padded[:-2], padded[1:-1]), padded[2:])
+    block = np.minimum(np.searchsorted(edges, np.arange(a.size), side="right") - 1,
+                       n_blocks - 1)
+    return np.maximum(around[block], s)
+
+
+def _mode_outliers(x: np.ndarray, t: float, label: str, offset: int) -> np.ndarray:
+    n = x.size
+    bad = np.zeros(n, dtype=bool)
+    with np.errstate(over="ignore", invalid="ignore"):
+        dx = np.diff(x)
+    scale = _scale(dx)
+    if not np.all(scale > 0):
+        # more than half the differences are exactly zero (a stuck or heavily quantised
+        # sensor): no scale to judge a change by
+        return bad
+    with np.errstate(over="ignore", invalid="ignore"):
+        jumps = np.flatnonzero(~(np.abs(dx) <= t * scale))
+    lead = []                          # unresolved jumps near the start
+    i = 0
+    while i < jumps.size:
+        j = int(jumps[i])
+        base = x[j]
+        end = None
+        for k in jumps[i + 1:]:
+            k = int(k)
+            if k - j > OUTLIER_MAX_BURST:
+                break
+            with np.errstate(over="ignore", invalid="ignore"):
+                back = abs(x[k + 1] - base) <= t * scale[j] * (k + 1 - j)
+            if back:
+                end = k
+                break
+        if end is not None:                               # an excursion j+1 .. end
+            bad[j + 1:end + 1] = True
+            i = int(np.searchsorted(jumps, end, side="right"))
+            continue
+        if n - 1 - j <= OUTLIER_MAX_BURST:                # bad samples to the end
+            bad[j + 1:] = True
+            break
+        if j + 1 <= OUTLIER_MAX_BURST:                    # bad samples from the start
+            lead.append(j)
+            i += 1
+            continue
+        with np.errstate(over="ignore"):
+            size = abs(float(dx[j]))
+        raise LqgDesignError(
+            f"{label} jumps at frame {j + 1 + offset} by {size:.3g} ({size / scale[j]:.3g} "
+            f"robust sigmas of its frame-to-frame change) and does not come back within "
+            f"{OUTLIER_MAX_BURST} frames: a step or a burst of more than {OUTLIER_MAX_BURST} "
+            "bad frames, which cannot be repaired; cut the record before it or remove the jump")
+    if lead:
+        bad[:max(lead) + 1] = True
+    count, limit = int(bad.sum()), _limit(n)
+    if count > limit:
+        raise LqgDesignError(
+            f"{label} has {count} outlying samples (frames "
+            f"{_list(np.flatnonzero(bad) + offset)}), more than {OUTLIER_MAX_FRACTION:.0%} "
+            f"of its {n} frames: too many glitches to repair; check the telemetry")
+    return bad
+
+
+def _interpolate(x: np.ndarray, bad: np.ndarray) -> np.ndarray:
+    """``x`` with the samples at ``bad`` replaced by least-squares AR interpolation."""
+    n = x.size
+    mean = float(np.mean(x[~bad]))
+    y = np.where(bad, 0.0, x - mean)
+    p = max(1, min(OUTLIER_AR_ORDER, n // 16))
+    # the AR fit: windows y_r .. y_{r+p} free of outliers (evenly thinned to at most
+    # _FIT_WINDOWS: the coefficients need no more), forward and backward equations
+    clean = np.flatnonzero(~np.lib.stride_tricks.sliding_window_view(bad, p + 1).any(axis=1))
+    clean = clean[np.linspace(0, clean.size - 1, min(clean.size, _FIT_WINDOWS)).astype(int)]
+    win = y[clean[:, None] + np.arange(p + 1)]
+    lhs = np.vstack([win[:, p - 1::-1], win[:, 1:]])
+    rhs = np.concatenate([win[:, p], win[:, 0]])
+    c = np.concatenate([[1.0], -np.linalg.lstsq(lhs, rhs, rcond=None)[0]])
+    # forward errors e_t = sum_i c_i y_{t-i} (t = p .. n-1) and backward errors
+    # b_t = sum_i c_i y_{t+i} (t = 0 .. n-1-p) holding a missing sample: e = e0 + M z
+    miss = np.flatnonzero(bad)
+    shift = np.arange(p + 1)
+    fwd = np.unique((miss[:, None] + shift).ravel())
+    fwd = fwd[(fwd >= p) & (fwd < n)]
+    bwd = np.unique((miss[:, None] - shift).ravel())
+    bwd = bwd[(bwd >= 0) & (bwd <= n - 1 - p)]
+    e0 = np.concatenate([y[fwd[:, None] - shift] @ c, y[bwd[:, None] + shift] @ c])
+    M = np.zeros((e0.size, miss.size))
+    cols = np.broadcast_to(np.arange(miss.size)[:, None], (miss.size, p + 1))
+    coef = np.broadcast_to(c, (miss.size, p + 1))
+    t = miss[:, None] + shift                                      # forward rows of each z
+    ok = (t >= p) & (t < n)
+    np.add.at(M, (np.searchsorted(fwd, t[ok]), cols[ok]), coef[ok])
+    t = miss[:, None] - shift                                      # backward rows
+    ok = (t >= 0) & (t <= n - 1 - p)
+    np.add.at(M, (fwd.size + np.searchsorted(bwd, t[ok]), cols[ok]), coef[ok])
+    out = x.astype(float, copy=True)
+    out[miss] = np.linalg.lstsq(M, -e0, rcond=None)[0] + mean
+    return out
