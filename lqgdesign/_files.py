@@ -156,8 +156,18 @@ def _unchecked(hint) -> str:
     return f"{hint}(path, verify=False) reads it without the check"
 
 
+def _os_failure(path, exc) -> DataFileError | None:
+    """The refusal of a file the system cannot read (permissions, an I/O error), or None:
+    astropy and numpy raise OSError without an errno for a bad file, which is not this."""
+    if isinstance(exc, OSError) and exc.errno is not None:
+        return DataFileError(f"path {path!r} cannot be read: {exc.strerror or exc}")
+    return None
+
+
 def _fits_failure(path, exc, hint) -> DataFileError:
     """One line, in the reader's terms, for what astropy raised (or warned) on ``path``."""
+    if unreadable := _os_failure(path, exc):
+        return unreadable
     text = str(exc)
     sums = re.search(r"(Checksum|Datasum) verification failed for HDU \('([^']*)', \d+\)", text)
     if sums:
@@ -236,8 +246,8 @@ def read_npz(path) -> dict:
     """Every array of an ``.npz`` archive, read with ``allow_pickle=False``.
 
     :class:`DataFileError` (one line naming ``path``) for a file that is not an archive
-    (a plain ``.npy`` included), a damaged one (zip CRC), an object array, or a member
-    that is not a NumPy array.
+    (a plain ``.npy`` included), a damaged one (zip CRC), or an object array. Members that
+    are not ``.npy`` arrays are left out (the toolbox reads none).
     """
     try:
         # the file is opened here, so that it is closed even when numpy fails half way
@@ -251,9 +261,11 @@ def read_npz(path) -> dict:
         # A plain .npy file loads as an array, which has no context manager.
         raise DataFileError(f"path {path!r} is not an .npz archive") from None
     except Exception as exc:  # noqa: BLE001 - anything numpy cannot read is a bad file
+        if unreadable := _os_failure(path, exc):
+            raise unreadable from None
         raise DataFileError(f"path {path!r} is not a readable .npz archive: "
                             f"{type(exc).__name__}: {one_line(exc)}") from None
-    return arrays
+    return {k: a for k, a in arrays.items() if isinstance(a, np.ndarray)}
 
 
 def array_digest(arrays) -> str:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import warnings
 
 import numpy as np
@@ -457,3 +458,32 @@ def test_random_bit_flips_refused_or_harmless(ctrl_fits, tel, tmp_path, kind):
                         assert (np.array_equal(g, w) if isinstance(g, np.ndarray)
                                 else repr(g) == repr(w)), (suffix, at)
             assert not caught, [str(w.message) for w in caught]
+
+
+_READERS = {"tel.fits": lambda p: lq.Telemetry.load(p), "tel.npz": lambda p: lq.Telemetry.load(p),
+            "ctrl.fits": lambda p: controllers.load(p), "ctrl.npz": lambda p: controllers.load(p),
+            "rec.npy": lambda p: load_plain_telemetry(p, fs=FS, delay=2),
+            "rec.csv": lambda p: load_plain_telemetry(p, fs=FS, delay=2)}
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/mem"), reason="needs Linux /proc/self/mem")
+@pytest.mark.parametrize("name", sorted(_READERS))
+def test_read_error_is_not_called_corrupt(tmp_path, name):
+    # /proc/self/mem is a regular file whose reads at offset 0 fail (EIO/EINVAL): a real
+    # system read error, which is not a damaged file and is said so
+    link = tmp_path / name
+    link.symlink_to("/proc/self/mem")
+    _one_line_refusal(lambda: _READERS[name](link), name, "cannot be read")
+
+
+@pytest.mark.skipif(os.name != "posix" or os.geteuid() == 0,
+                    reason="needs POSIX permissions that bind (root reads anything)")
+def test_unreadable_file_is_not_called_corrupt(tel, tmp_path):
+    path = tmp_path / "tel.fits"
+    tel.save(path)
+    path.chmod(0)
+    try:
+        _one_line_refusal(lambda: lq.Telemetry.load(path), "tel.fits", "cannot be read",
+                          "ermission")
+    finally:
+        path.chmod(0o644)

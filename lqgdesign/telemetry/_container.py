@@ -390,6 +390,11 @@ def load_plain_telemetry(path, *, fs, delay, og_est=1.0, units: str = "mas") -> 
                 data = np.loadtxt(path, delimiter=",", comments="#", ndmin=2)
     except DataFileError:
         raise
+    except OSError as exc:
+        if exc.errno is None:
+            raise DataFileError(f"path {path!r} is not a readable {kind} array: "
+                                f"{type(exc).__name__}: {one_line(exc)}") from None
+        raise DataFileError(f"path {path!r} cannot be read: {exc.strerror or exc}") from None
     except Exception as exc:  # noqa: BLE001 - anything numpy cannot read is a bad file
         raise DataFileError(f"path {path!r} is not a readable {kind} array: "
                             f"{type(exc).__name__}: {one_line(exc)}") from None
