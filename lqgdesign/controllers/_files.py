@@ -20,11 +20,11 @@ changed byte, header card or matrix entry is refused, and so is a file whose che
 were removed, unless it is read with ``verify=False``.
 NPZ layout: arrays ``A1``, ``B1``, ``C1`` and one 0-d string array ``header`` holding the
 primary header's keys and values as JSON (no object arrays: read with
-``allow_pickle=False``), among them ``SHA256``: the SHA-256 of ``A1``, ``B1``, ``C1`` and of
-the header without ``SHA256`` (as the 0-d string array ``header`` holding
-``json.dumps(header, sort_keys=True)``), by the rule of ``lqgdesign._files.array_digest``,
-checked on reading the same way as the FITS checksums. Writing is atomic (a temporary
-file, then ``os.replace``).
+``allow_pickle=False``), among them ``SHA256``: the SHA-256 of every array of the archive,
+the header standing in as the 0-d string array of ``json.dumps(header, sort_keys=True)``
+without ``SHA256`` (so any changed value, matrix entry or key, or an added array, changes
+it), by the rule of ``lqgdesign._files.array_digest``, checked on reading the same way as
+the FITS checksums. Writing is atomic (a temporary file, then ``os.replace``).
 """
 
 from __future__ import annotations
