@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -152,3 +153,16 @@ def test_bad_arguments():
         Windshake([1.0, 2.0], [[1.0, -1.0], [1.0, 1.0]])
     with pytest.raises(LqgDesignError, match="values"):
         Windshake([1.0, 2.0], [[1.0, np.nan], [1.0, 1.0]])
+
+
+def test_truncated_table_refused_in_one_line(tmp_path):
+    # issue 16: a cut copy of the shipped table was read (astropy only warned); now it is
+    # refused as a DataFileError of one line, with no warning reaching the caller
+    ref = Path(__file__).parents[1] / "lqgdesign" / "data" / "elt_windshake_psd_8ms.fits"
+    cut = tmp_path / "cut.fits"
+    cut.write_bytes(ref.read_bytes()[:-100])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(DataFileError, match="truncated") as info:
+            Windshake.from_fits(cut)
+    assert "\n" not in str(info.value)

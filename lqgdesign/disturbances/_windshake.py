@@ -35,6 +35,7 @@ from importlib import resources
 import numpy as np
 
 from .. import _validate as v
+from .._files import read_fits
 from ..errors import DataFileError, LqgDesignError
 from ..models import Psd
 from ._atmosphere import ELT_DIAMETER, MAS_PER_RAD
@@ -89,15 +90,14 @@ class Windshake:
             Pupil diameter D in m (finite, > 0), converting the Noll coefficients to
             angle (``4 a / D``). Default 38.5 (ELT).
         """
-        from astropy.io import fits
-
         D = v.positive("diameter", diameter)
-        try:
-            with fits.open(path, memmap=False) as hdul:
-                data = np.array(hdul[0].data, dtype=float)
-        except Exception as exc:  # noqa: BLE001 - any failure to read is a file error
-            raise DataFileError(f"path {str(path)!r} is not a readable FITS file: {exc}") \
-                from None
+        # an external table: no checksum cards to verify, but a truncated or corrupt file is
+        # still refused in one line (the shared reader raises astropy's warnings)
+        _, hdus = read_fits(path, ("PRIMARY",), verify=False, hint="",
+                            check_format=lambda header: None)
+        if hdus["PRIMARY"] is None:
+            raise DataFileError(f"path {str(path)!r}: the primary HDU holds no table")
+        data = np.asarray(hdus["PRIMARY"], dtype=float)
         if data.ndim != 2 or data.shape[0] != 3 or data.shape[1] < 2:
             raise DataFileError(
                 f"path {str(path)!r}: primary HDU must have shape (3, n >= 2) (frequency, tip, "
