@@ -130,3 +130,43 @@ def test_figure():
     with pytest.raises(lq.LqgDesignError, match="mode"):
         og_sweep_figure(sweeps, mode=3)
     assert isinstance(sweeps["LQG"], OgSweep)
+
+
+def test_ogs_outside_the_limits_are_refused_naming_ogs():
+    # issue 16 item 17: ogs=[1e-300] said "noise_var must be finite" (noise_var / og^2
+    # overflowed inside the bound); the true mismatches accepted are OG_LIMITS = [1e-3, 1e3]
+    ctrl = lq.integrator(0.3, fs=FS)
+    for ogs in ([1e-300], [0.5, 1e-4], [2e3], [1.0, 1e300]):
+        with pytest.raises(lq.LqgDesignError, match=r"ogs must be a non-empty sequence of true "
+                                                     r"optical-gain mismatches in \[0.001, 1000\]"):
+            og_sweep(ctrl, MODEL, LOOP, NV, ogs)
+        with pytest.raises(lq.LqgDesignError, match=r"ogs .* \[0.001, 1000\]"):
+            lq.analysis.og_bound(MODEL, LOOP, NV, ogs)
+
+
+def test_sweep_at_the_og_limits_is_right():
+    # at og the loop is the one of the integrator og g with noise w / og (y / og = r + w / og),
+    # so var(og, g, nv) = var(1, og g, nv / og^2): an independent evaluation at each limit; at
+    # og = 1e3 the loop og g = 300 is unstable
+    g = 0.3
+    sweep = og_sweep(lq.integrator(g, fs=FS), MODEL, LOOP, NV, [1e-3, 1e3])
+    same = lq.residual_variance(lq.integrator(g * 1e-3, fs=FS), MODEL, LOOP, NV / 1e-6)
+    np.testing.assert_allclose(sweep.variance[0], same, rtol=1e-9)
+    assert sweep.stable.tolist() == [True, False] and np.isinf(sweep.variance[1, 0])
+    # the og-aware bound at og = 1e-3 is the bound with the noise 1e6 times larger: more
+    # noise never helps, and no prediction is worse than none (var(d))
+    var_d = MODEL.variance()[0]
+    nominal = lq.minimum_variance(MODEL, LOOP, NV)[0]
+    assert nominal < sweep.bound[0, 0] < var_d
+
+
+def test_a_bound_lost_to_rounding_is_refused():
+    # minimum_variance subtracts noise_var / og^2 from the innovation variance: with a noise
+    # 1e8 times the disturbance's variance and og = 1e-3 the difference is below the rounding
+    # of its terms (4 ulp of 1e16 against a bound of 0.5e3), refused instead of returned wrong
+    nv = 1e8 * MODEL.variance()[0]
+    with pytest.raises(lq.LqgDesignError, match=r"og = 0.001 the og-aware bound of mode 0 is "
+                                                 r"lost to rounding"):
+        lq.analysis.og_bound(MODEL, LOOP, nv, [1e-3, 1.0])
+    # at og = 1 the same noise leaves a bound within rounding: accepted
+    assert lq.analysis.og_bound(MODEL, LOOP, nv, [1.0])[0, 0] > 0

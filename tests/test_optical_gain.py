@@ -153,3 +153,42 @@ def test_design_probe_bad_input():
     assert pd.probe.freq == 57.0
     with pytest.raises(lq.LqgDesignError, match="periods"):
         lq.tune.design_probe(ctrl, MODEL, LOOP, NV, n_steps=500, precision=0.3, freqs=[5.0])
+
+
+def _plain_telemetry(y, u):
+    return lq.Telemetry(np.asarray(y, float), np.asarray(u, float), fs=FS, delay=2)
+
+
+@pytest.mark.parametrize("commands", [np.zeros((N, 1)), np.full((N, 1), 2.5)])
+def test_commands_without_the_probe_are_refused_as_such(commands):
+    # issue 16 item 17: all-zero commands were reported as "x must not contain NaN" (their
+    # PSD, 0 / 0); constant ones the same
+    y = np.random.default_rng(0).standard_normal((N, 1))
+    with pytest.raises(lq.LqgDesignError, match=r"commands of mode\(s\) \[0\] are constant .*"
+                                                 r"carry no probe at 57 Hz"):
+        optical_gain(_plain_telemetry(y, commands), PROBE)
+
+
+def test_constant_measurements_and_mismatched_probes_are_refused():
+    s = PROBE.series(N, fs=FS)
+    with pytest.raises(lq.LqgDesignError, match=r"measurements of mode\(s\) \[1\] are constant"):
+        optical_gain(_plain_telemetry(np.column_stack([np.roll(-s[:, 0], 2), np.zeros(N)]),
+                                      np.hstack([s, s])), PROBE)
+    with pytest.raises(lq.LqgDesignError, match="probe.amplitude .* 1 values"):
+        optical_gain(_plain_telemetry(np.roll(-s, 2, axis=0), s), lq.SineProbe(57.0, (0.3, 0.2)))
+    big = s.copy()
+    big[100] = 1e200
+    with pytest.raises(lq.LqgDesignError, match=r"commands must have samples of magnitude "
+                                                 r"<= 1e\+100"):
+        optical_gain(_plain_telemetry(np.roll(-s, 2, axis=0), big), PROBE)
+
+
+def test_noise_free_probe_alone_gives_the_og_exactly():
+    # y_k = -og s_{k-2} (the probe through the optical gain, no disturbance, no noise): the
+    # estimate is og to rounding, with a zero-ish standard error
+    s = PROBE.series(N, fs=FS)
+    y = np.zeros_like(s)
+    y[2:] = -1.3 * s[:-2]
+    est = optical_gain(_plain_telemetry(y, s), PROBE)
+    assert est.og[0] == pytest.approx(1.3, rel=1e-12)
+    assert est.std[0] < 1e-12

@@ -135,3 +135,19 @@ def test_robust_integrator_gain_is_stable_over_the_interval():
         robust.cost[0] * (1 - 1e-9)
     with pytest.raises(lq.LqgDesignError, match="og_range"):
         lq.tune.tune_integrator(SMALL, LOOP, NV, og_range=(2.0, 1.0))
+
+
+def test_rates_that_differ_are_named():
+    # issue 16 item 17: a loop at another rate than the model said "no Kalman predictor could
+    # be built"
+    with pytest.raises(lq.LqgDesignError, match=r"model.fs \(500 Hz\) must equal loop.fs "
+                                                 r"\(1000 Hz\)"):
+        robust_lqg(MODEL, lq.Loop(1000.0), NV, (0.5, 2.0))
+
+
+@pytest.mark.parametrize("og_range", [(1e-300, 1.0), (1e-4, 1.0), (0.5, 2e3), (0.5, 1e300)])
+def test_og_range_beyond_the_og_limits_is_refused(og_range):
+    # the og_range of the robust designs is swept by og_sweep: its limits, named as og_range
+    with pytest.raises(lq.LqgDesignError,
+                       match=r"og_range must be \(lo, hi\) with 0.001 <= lo < hi <= 1000"):
+        robust_lqg(MODEL, LOOP, NV, og_range)

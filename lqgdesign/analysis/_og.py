@@ -35,6 +35,15 @@ from ._variance import minimum_variance, residual_variance
 
 __all__ = ["OgSweep", "og_bound", "og_crb", "og_sweep"]
 
+#: the true optical-gain mismatches :func:`og_sweep` and :func:`og_bound` accept (and the
+#: ``og_range`` of the robust designs): a pyramid's optical gain drifts by a factor of a
+#: few with seeing, and within these limits the og-aware noise variance ``noise_var / og^2``
+#: stays within 1e6 of ``noise_var``, where the bound is computed to rounding
+OG_LIMITS = (1e-3, 1e3)
+#: largest relative rounding error of an og-aware bound: ``minimum_variance`` subtracts the
+#: noise variance from the innovation variance, an absolute error of a few ulp of it
+_BOUND_RTOL = 1e-6
+
 
 @dataclass(frozen=True, eq=False)
 class OgSweep:
@@ -111,7 +120,8 @@ def og_sweep(controller, disturbance, loop: Loop, noise_var, ogs) -> OgSweep:
         Variance of the measurement noise ``w`` (>= 0; > 0 where the disturbance
         spectrum vanishes, for the bound).
     ogs : sequence of float
-        True optical-gain mismatches (each finite and > 0), applied to every mode.
+        True optical-gain mismatches, applied to every mode, each in
+        ``OG_LIMITS = (1e-3, 1e3)``.
 
     Returns
     -------
@@ -134,10 +144,7 @@ def og_sweep(controller, disturbance, loop: Loop, noise_var, ogs) -> OgSweep:
     """
     require_loop(loop)
     require_disturbance(disturbance)
-    og = v.matrix("ogs", ogs, ndim=1)
-    if og.size < 1 or np.any(og <= 0):
-        raise LqgDesignError(f"ogs must be a non-empty sequence of values > 0, got {ogs!r}")
-    og = np.sort(og)
+    og = np.sort(check_ogs(ogs))
     m = disturbance.n_modes
     nv = v.per_mode("noise_var", noise_var, m, allow_zero=True)
     variance = np.array([residual_variance(controller, disturbance, loop.with_og(float(g)), nv)
@@ -166,20 +173,46 @@ def og_bound(disturbance, loop: Loop, noise_var, ogs) -> np.ndarray:
         Variance of the measurement noise (>= 0; > 0 where the disturbance spectrum
         vanishes).
     ogs : sequence of float
-        True optical-gain mismatches (each finite and > 0).
+        True optical-gain mismatches, each in ``OG_LIMITS = (1e-3, 1e3)``.
 
     Returns
     -------
     (n_og, n_modes) array
+
+    Raises
+    ------
+    LqgDesignError
+        Besides bad arguments, an ``og`` at which ``noise_var / og^2`` is so much larger
+        than the bound that the bound is lost to rounding (relative error above 1e-6).
     """
     require_loop(loop)
-    og = v.matrix("ogs", ogs, ndim=1)
-    if og.size < 1 or np.any(og <= 0):
-        raise LqgDesignError(f"ogs must be a non-empty sequence of values > 0, got {ogs!r}")
+    og = check_ogs(ogs)
     nv = v.per_mode("noise_var", noise_var, require_disturbance(disturbance).n_modes,
                     allow_zero=True)
     unit = loop.with_og(1.0)
-    return np.array([minimum_variance(disturbance, unit, nv / g**2) for g in og])
+    bound = np.array([minimum_variance(disturbance, unit, nv / g**2) for g in og])
+    # minimum_variance's last step, innovation variance minus noise_var / og^2, rounds
+    # to a few ulp of the innovation variance
+    err = 4 * np.finfo(float).eps * (nv[None, :] / og[:, None] ** 2 + bound)
+    lost = np.argwhere(err > _BOUND_RTOL * bound)
+    if lost.size:
+        k, i = lost[0]
+        raise LqgDesignError(
+            f"ogs: at og = {og[k]:g} the og-aware bound of mode {i} is lost to rounding (noise "
+            f"variance noise_var / og^2 = {nv[i] / og[k] ** 2:.3g} against a bound of "
+            f"{bound[k, i]:.3g}); sweep larger og or check noise_var")
+    return bound
+
+
+def check_ogs(ogs, name: str = "ogs") -> np.ndarray:
+    """The true optical-gain mismatches as a 1-D array, each in :data:`OG_LIMITS`."""
+    lo, hi = OG_LIMITS
+    og = v.matrix(name, ogs, ndim=1)
+    if og.size < 1 or np.any(og < lo) or np.any(og > hi):
+        raise LqgDesignError(
+            f"{name} must be a non-empty sequence of true optical-gain mismatches in "
+            f"[{lo:g}, {hi:g}], got {ogs!r}")
+    return og
 
 
 def og_crb(controller, disturbance, loop: Loop, noise_var, probe: SineProbe, *,

@@ -79,9 +79,10 @@ def optical_gain(telemetry: Telemetry, probe: SineProbe) -> OpticalGainEstimate:
     Raises
     ------
     LqgDesignError
-        ``probe`` not a SineProbe or at or above fs/2, a record shorter than
-        :data:`lqgdesign.probes.MIN_PROBE_PERIODS` probe periods, or commands without
-        the probe's line (the probe absent, or at another frequency).
+        ``probe`` not a SineProbe, at or above fs/2 or with amplitudes for another number
+        of modes, a record shorter than :data:`lqgdesign.probes.MIN_PROBE_PERIODS` probe
+        periods, samples above 1e100 in magnitude, constant commands or measurements, or
+        commands without the probe's line (the probe absent, or at another frequency).
 
     Notes
     -----
@@ -96,16 +97,31 @@ def optical_gain(telemetry: Telemetry, probe: SineProbe) -> OpticalGainEstimate:
     fs, dl, f0 = telemetry.fs, telemetry.delay, probe.freq
     if f0 >= fs / 2:
         raise LqgDesignError(f"probe.freq must be below fs/2 = {fs / 2:g} Hz, got {f0:g}")
-    y = v.series("measurements", telemetry.measurements)[dl:]
-    x = v.series("commands", telemetry.commands)[:-dl]
+    y = v.series("measurements", telemetry.measurements, max_abs=v.MAX_SAMPLE)[dl:]
+    x = v.series("commands", telemetry.commands, max_abs=v.MAX_SAMPLE)[:-dl]
+    m = y.shape[1]
+    # a probe with one amplitude per mode of another telemetry was not applied to this one
+    v.per_mode("probe.amplitude", probe.amplitude, m)
     try:
         M = probe_frames(telemetry.n_steps, dl, fs=fs, freq=f0)
     except LqgDesignError as exc:
         raise LqgDesignError(f"telemetry is too short: {exc}") from None
     # the last M + 1 frames, M as close as the rate allows to a whole number of periods
     y, x = np.diff(y[-(M + 1):], axis=0), np.diff(x[-(M + 1):], axis=0)
+    for name, arr in (("commands", x), ("measurements", y)):
+        still = np.flatnonzero(np.all(arr == 0, axis=0))
+        if still.size:
+            what = (f"they carry no probe at {f0:g} Hz" if name == "commands" else
+                    "the sensor shows no signal to hold against the probe")
+            raise LqgDesignError(
+                f"telemetry: the {name} of mode(s) {still.tolist()} are constant over the last "
+                f"{M} frames: {what}")
     phasor = np.exp(-2j * np.pi * f0 * np.arange(M) / fs)
     Y, X = phasor @ y, phasor @ x
+    if np.any(np.abs(X) == 0):
+        raise LqgDesignError(
+            f"telemetry: the commands of mode(s) {np.flatnonzero(np.abs(X) == 0).tolist()} "
+            f"carry no probe: no line at {f0:g} Hz")
     og = -np.real(Y * np.conj(X)) / np.abs(X) ** 2
     resid = y + og * x                       # the differenced v, probe removed
     nperseg = min(2 ** int(np.floor(np.log2(M / 8))), 4096)

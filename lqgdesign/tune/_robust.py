@@ -30,6 +30,7 @@ import scipy.optimize as so
 from .. import _validate as v
 from .._linalg import stein
 from ..analysis import closed_loop_matrices, is_stable, margins, og_bound, og_sweep
+from ..analysis._og import OG_LIMITS
 from ..controllers import is_decoupled, kalman_predictor, lqg_from_predictor
 from ..errors import LqgDesignError, RiccatiError
 from ..loop import Loop, require_loop
@@ -99,7 +100,8 @@ def robust_lqg(model: DisturbanceModel, loop: Loop, noise_var, og_range, *,
     noise_var : float or (n_modes,) array
         Variance of the measurement noise (> 0).
     og_range : (float, float)
-        The interval ``(lo, hi)`` of true optical-gain mismatch, ``0 < lo < hi``.
+        The interval ``(lo, hi)`` of true optical-gain mismatch,
+        ``1e-3 <= lo < hi <= 1e3`` (``lqgdesign.analysis._og.OG_LIMITS``).
     max_iter : int
         L-BFGS-B iterations of the gain optimisation (>= 0; 0 keeps the best start).
 
@@ -109,22 +111,26 @@ def robust_lqg(model: DisturbanceModel, loop: Loop, noise_var, og_range, *,
     """
     require_model(model)
     require_loop(loop)
+    if abs(model.fs - loop.fs) > 1e-9 * loop.fs:
+        raise LqgDesignError(f"model.fs ({model.fs:g} Hz) must equal loop.fs ({loop.fs:g} Hz)")
     lo, hi = check_og_range(og_range)
     max_iter = v.integer("max_iter", max_iter, minimum=0)
     m = model.n_modes
     nv = v.per_mode("noise_var", noise_var, m)
     grid = np.geomspace(lo, hi, OPT_POINTS)
-    starts = []
+    starts, why = [], None
     for og_model in sorted({float(np.sqrt(lo * hi)), 1.0, lo, hi}):
         for fudge in START_FUDGES:
             try:
                 kp = kalman_predictor(model, loop, nv, fudge=fudge, og_model=og_model)
-            except (RiccatiError, LqgDesignError):
+            except (RiccatiError, LqgDesignError) as exc:
+                why = exc                          # the arguments are checked: a Riccati failure
                 continue
             ratio = og_sweep(lqg_from_predictor(kp), model, loop, nv, grid).ratio
             starts.append((float(np.max(ratio)), fudge, og_model, kp))
     if not starts:
-        raise LqgDesignError("no Kalman predictor could be built for the model")
+        raise LqgDesignError(f"no Kalman predictor of the start grid (fudge {START_FUDGES[0]:g} "
+                             f"to {START_FUDGES[-1]:g}) could be built for the model: {why}")
     starts.sort(key=lambda s: s[0])
     best_start = starts[0]
     kp0 = best_start[3]
@@ -162,10 +168,15 @@ def robust_lqg(model: DisturbanceModel, loop: Loop, noise_var, og_range, *,
 
 
 def check_og_range(og_range) -> tuple[float, float]:
-    """``(lo, hi)`` with ``0 < lo < hi`` finite; the toolbox's error naming og_range otherwise."""
+    """``(lo, hi)`` with ``OG_LIMITS[0] <= lo < hi <= OG_LIMITS[1]`` (the true mismatches
+    :func:`lqgdesign.analysis.og_sweep` accepts); the toolbox's error naming og_range
+    otherwise."""
+    a, b = OG_LIMITS
     r = np.asarray(og_range, dtype=float) if v._is_numeric(og_range) else None
-    if r is None or r.shape != (2,) or not np.all(np.isfinite(r)) or not 0 < r[0] < r[1]:
-        raise LqgDesignError(f"og_range must be (lo, hi) with 0 < lo < hi, got {og_range!r}")
+    if (r is None or r.shape != (2,) or not np.all(np.isfinite(r))
+            or not a <= r[0] < r[1] <= b):
+        raise LqgDesignError(
+            f"og_range must be (lo, hi) with {a:g} <= lo < hi <= {b:g}, got {og_range!r}")
     return float(r[0]), float(r[1])
 
 
