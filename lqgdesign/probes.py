@@ -33,7 +33,8 @@ class SineProbe:
     freq : float
         Frequency in Hz (> 0, below fs/2 of the loop it is used on).
     amplitude : float or sequence of float
-        Amplitude per mode (> 0), in the units of the commands (mas for tip-tilt).
+        Amplitude per mode (> 0, at most 1e100 like any sample), in the units of the
+        commands (mas for tip-tilt).
     phase : float or sequence of float
         Phase per mode in radians (default 0; ``(0, -pi/2)`` gives a cosine on tip
         and a sine on tilt, the seed's circle of the PSF centre).
@@ -51,8 +52,9 @@ class SineProbe:
             if arr is None or arr.ndim > 1 or arr.size == 0 or not np.all(np.isfinite(arr)):
                 raise LqgDesignError(f"{name} must be a finite scalar or one value per mode, "
                                      f"got {value!r}")
-            if name == "amplitude" and np.any(arr <= 0):
-                raise LqgDesignError(f"amplitude must be > 0 (a probe with power), got {value!r}")
+            if name == "amplitude" and (np.any(arr <= 0) or np.any(arr > v.MAX_SAMPLE)):
+                raise LqgDesignError(f"amplitude must be > 0 (a probe with power) and <= "
+                                     f"{v.MAX_SAMPLE:g} (a command sample), got {value!r}")
             object.__setattr__(self, name, float(arr) if arr.ndim == 0 else tuple(arr.tolist()))
 
     def series(self, n_steps, *, fs, n_modes: int = 1) -> np.ndarray:
@@ -99,8 +101,14 @@ def probe_frames(n_steps, delay, *, fs, freq) -> int:
     Raises
     ------
     LqgDesignError
-        Fewer than :data:`MIN_PROBE_PERIODS` periods fit.
+        Bad arguments (``n_steps`` and ``delay`` integers >= 1, ``fs`` > 0, ``freq`` in
+        (0, fs/2)), or fewer than :data:`MIN_PROBE_PERIODS` periods fit.
     """
+    n_steps = v.integer("n_steps", n_steps, minimum=1)
+    delay = v.integer("delay", delay, minimum=1)
+    fs, freq = v.positive("fs", fs), v.positive("freq", freq)
+    if freq >= fs / 2:
+        raise LqgDesignError(f"freq must be below fs/2 = {fs / 2:g} Hz, got {freq:g}")
     periods = int(np.floor((n_steps - delay - 1) * freq / fs))
     if periods < MIN_PROBE_PERIODS:
         raise LqgDesignError(

@@ -362,3 +362,92 @@ def test_strehl_from_psf_bad_images(psf, psf_ref, match):
 def test_strehl_functions_bad_arguments(call, match):
     with pytest.raises(lq.LqgDesignError, match=match):
         call()
+
+
+# ------------------------------------------------------------------ probes
+_PROBE = lq.SineProbe(57.0, 0.3)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(freq=0.0), "freq"), (dict(freq=-57.0), "freq"), (dict(freq=np.inf), "freq"),
+    (dict(freq="fast"), "freq"),
+    (dict(freq=57.0, amplitude=0.0), "amplitude"), (dict(freq=57.0, amplitude=[]), "amplitude"),
+    (dict(freq=57.0, amplitude=1e300), r"amplitude must be > 0 .* <= 1e\+100"),
+    (dict(freq=57.0, amplitude=[[1.0]]), "amplitude"),
+    (dict(freq=57.0, amplitude="big"), "amplitude"),
+    (dict(freq=57.0, phase=np.nan), "phase"), (dict(freq=57.0, phase=()), "phase"),
+])
+def test_sine_probe_bad_input(kwargs, match):
+    with pytest.raises(lq.LqgDesignError, match=match):
+        lq.SineProbe(**kwargs)
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: _PROBE.series(0, fs=FS), "n_steps"),
+    (lambda: _PROBE.series(10.0, fs=FS), "n_steps"),
+    (lambda: _PROBE.series(10, fs=100.0), "freq must be below fs/2"),
+    (lambda: _PROBE.series(10, fs=FS, n_modes=0), "n_modes"),
+    (lambda: lq.SineProbe(57.0, (0.3, 0.2)).series(10, fs=FS, n_modes=3), "amplitude"),
+    # probe_frames had no checks: a TypeError, a ZeroDivisionError, a frequency above fs/2
+    # accepted
+    (lambda: lq.probes.probe_frames("many", 2, fs=FS, freq=57.0), "n_steps"),
+    (lambda: lq.probes.probe_frames(10_000, 0, fs=FS, freq=57.0), "delay"),
+    (lambda: lq.probes.probe_frames(10_000, 2, fs=0.0, freq=57.0), "fs"),
+    (lambda: lq.probes.probe_frames(10_000, 2, fs=FS, freq=0.0), "freq"),
+    (lambda: lq.probes.probe_frames(10_000, 2, fs=FS, freq=300.0), "freq must be below fs/2"),
+    (lambda: lq.probes.probe_frames(100, 2, fs=FS, freq=57.0), "at least 20 probe periods"),
+])
+def test_probe_series_and_frames_bad_input(call, match):
+    with pytest.raises(lq.LqgDesignError, match=match):
+        call()
+
+
+def test_probe_frames_is_a_whole_number_of_periods():
+    # 10000 frames at delay 2: 9997 usable, floor(9997 x 57 / 500) = 1139 periods of 500/57
+    # frames, 9991.2 rounded
+    assert lq.probes.probe_frames(10_000, 2, fs=FS, freq=57.0) == round(1139 * FS / 57.0)
+
+
+_CTRL = lq.integrator(0.3, fs=FS)
+
+
+@pytest.mark.parametrize("call, match", [
+    # the disturbance at another rate than the loop: a silently wrong bound before
+    (lambda: lq.analysis.og_crb(_CTRL, lq.DisturbanceModel.vibration(20.0, 0.05, 3.0,
+                                                                     fs=1000.0),
+                                lq.Loop(FS), 0.1, _PROBE, n_steps=20_000),
+     r"disturbance.fs \(1000 Hz\) must equal loop.fs \(500 Hz\)"),
+    (lambda: lq.analysis.og_crb(_CTRL, MODEL, lq.Loop(FS), 0.1, _PROBE, n_steps=2),
+     "n_steps"),
+    (lambda: lq.analysis.og_crb(_CTRL, MODEL, lq.Loop(FS), -0.1, _PROBE, n_steps=20_000),
+     "noise_var"),
+    (lambda: lq.analysis.og_crb(_CTRL, MODEL, lq.Loop(FS), 0.1, lq.SineProbe(57.0, (1.0, 2.0)),
+                                n_steps=20_000), "amplitude"),
+    (lambda: lq.analysis.og_crb(_CTRL, MODEL, lq.Loop(100.0), 0.1, _PROBE, n_steps=20_000),
+     "fs|dt"),
+    # a precision no command amplitude can give: numpy's overflow warning before
+    (lambda: lq.tune.design_probe(_CTRL, MODEL, lq.Loop(FS), 0.1, n_steps=20_000,
+                                  precision=1e-300),
+     r"precision = 1e-300 needs a probe amplitude of at least .* beyond the 1e\+100"),
+    (lambda: lq.tune.design_probe(_CTRL, MODEL, lq.Loop(FS), 0.1, n_steps=20_000,
+                                  precision=0.0), "precision"),
+    (lambda: lq.tune.design_probe(_CTRL, MODEL, lq.Loop(FS), 0.1, n_steps=20_000,
+                                  precision=0.1, freqs=[]), "freqs"),
+    (lambda: lq.tune.design_probe(_CTRL, MODEL, lq.Loop(FS), 0.1, n_steps=20_000,
+                                  precision=0.1, freqs=[0.0, 57.0]), "freqs"),
+    (lambda: lq.tune.design_probe(_CTRL, MODEL, lq.Loop(FS), 0.1, n_steps=3,
+                                  precision=0.1), "n_steps"),
+    (lambda: lq.tune.design_probe(_CTRL, MODEL, lq.Loop(FS, og=5.0), 0.1, n_steps=20_000,
+                                  precision=0.1), "stable"),
+])
+def test_og_crb_and_probe_design_bad_input(call, match):
+    with pytest.raises(lq.LqgDesignError, match=match):
+        call()
+
+
+def test_probe_design_at_a_fine_precision_is_the_crb_amplitude():
+    # a precision of 1e-6 is met by a large but storable amplitude: the Cramer-Rao bound of
+    # the designed probe is the precision (the amplitude solves crb(a) = precision og)
+    pd = lq.tune.design_probe(_CTRL, MODEL, lq.Loop(FS), 0.1, n_steps=20_000, precision=1e-6)
+    crb = lq.analysis.og_crb(_CTRL, MODEL, lq.Loop(FS), 0.1, pd.probe, n_steps=20_000)[0]
+    assert crb == pytest.approx(1e-6, rel=1e-9)

@@ -264,6 +264,9 @@ def og_crb(controller, disturbance, loop: Loop, noise_var, probe: SineProbe, *,
     if not is_stable(controller, loop):
         raise LqgDesignError(f"controller: the loop is unstable at og = {loop.og}, where no "
                              "telemetry would be recorded")
+    if abs(disturbance.fs - loop.fs) > 1e-9 * loop.fs:
+        raise LqgDesignError(
+            f"disturbance.fs ({disturbance.fs:g} Hz) must equal loop.fs ({loop.fs:g} Hz)")
     m = disturbance.n_modes
     nv = v.per_mode("noise_var", noise_var, m, allow_zero=True)
     f0 = np.array([probe.freq])

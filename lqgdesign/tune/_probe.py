@@ -71,7 +71,8 @@ def design_probe(controller, disturbance, loop: Loop, noise_var, *, n_steps, pre
     n_steps : int
         Frames of the measurement (> delay).
     precision : float
-        Target relative standard error of the OG estimate, in (0, 1).
+        Target relative standard error of the OG estimate, in (0, 1); frequencies
+        where it needs an amplitude above 1e100 (the largest command sample) are left out.
     freqs : sequence of float, optional
         Candidate frequencies in Hz, in (0, fs/2); default every 0.5 Hz from 5 Hz
         to 0.45 fs.
@@ -105,6 +106,14 @@ def design_probe(controller, disturbance, loop: Loop, noise_var, *, n_steps, pre
     # og_crb scales as 1 / amplitude: the amplitude meeting the precision at each frequency
     amps = np.array([og_crb(controller, disturbance, loop, noise_var, SineProbe(float(f), 1.0),
                             n_steps=n_steps) for f in grid]) / (precision * og)
+    # a tiny precision (or og) asks for amplitudes no command can carry
+    weakest = float(np.min(np.max(amps, axis=1)))
+    if not weakest <= v.MAX_SAMPLE:
+        raise LqgDesignError(
+            f"precision = {precision:g} needs a probe amplitude of at least {weakest:.3g} at "
+            f"every candidate frequency, beyond the {v.MAX_SAMPLE:g} a command sample may hold")
+    keep = np.max(amps, axis=1) <= v.MAX_SAMPLE
+    grid, amps, L = grid[keep], amps[keep], L[keep]
     added = amps**2 / 2 / np.abs(1 + L) ** 2
     best = int(np.argmin(added.sum(axis=1)))
     probe = SineProbe(float(grid[best]), tuple(amps[best].tolist()))
