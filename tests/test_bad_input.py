@@ -451,3 +451,170 @@ def test_probe_design_at_a_fine_precision_is_the_crb_amplitude():
     pd = lq.tune.design_probe(_CTRL, MODEL, lq.Loop(FS), 0.1, n_steps=20_000, precision=1e-6)
     crb = lq.analysis.og_crb(_CTRL, MODEL, lq.Loop(FS), 0.1, pd.probe, n_steps=20_000)[0]
     assert crb == pytest.approx(1e-6, rel=1e-9)
+
+
+# ------------------------------------------------------------------ og_range
+_OG_RANGE_BAD = [
+    ((1e-300, 1.0), r"0.001 <= lo < hi <= 1000"), ((0.5, 1e4), r"0.001 <= lo < hi <= 1000"),
+    ((0.0, 2.0), "og_range"), ((2.0, 0.5), "og_range"), ((1.0, 1.0), "og_range"),
+    ((0.5,), "og_range"), ((0.5, 1.0, 2.0), "og_range"), ((0.5, np.nan), "og_range"),
+    ("wide", "og_range"), ([[0.5, 2.0]], "og_range"),
+]
+_WHITE_POL = np.random.default_rng(0).standard_normal(2000)
+
+
+@pytest.mark.parametrize("og_range, match", _OG_RANGE_BAD)
+@pytest.mark.parametrize("call", [
+    lambda r: lq.design(_WHITE_POL, fs=FS, og_range=r),
+    lambda r: lq.tune.design_hybrid(np.column_stack([_WHITE_POL, _WHITE_POL[::-1]]), fs=FS,
+                                    lqg_modes=[0], noise_var=1.0, og_range=r),
+    lambda r: lq.tune.robust_lqg(MODEL, lq.Loop(FS), 0.1, r),
+    lambda r: lq.tune.tune_integrator(MODEL, lq.Loop(FS), 0.1, og_range=r),
+], ids=["design", "design_hybrid", "robust_lqg", "tune_integrator"])
+def test_og_range_bad_input(call, og_range, match):
+    # every robust design checks og_range first, against the og values og_sweep accepts
+    with pytest.raises(lq.LqgDesignError, match=match):
+        call(og_range)
+
+
+@pytest.mark.parametrize("ogs, match", [
+    ([1e-300], r"ogs .* in \[0.001, 1000\]"), ([1.0, 1e4], r"ogs .* in \[0.001, 1000\]"),
+    ([], "ogs"), ([[0.5, 1.0]], "ogs"), ("1,2", "ogs"), ([1.0, np.inf], "ogs"),
+])
+def test_og_sweep_ogs_bad_input(ogs, match):
+    with pytest.raises(lq.LqgDesignError, match=match):
+        lq.analysis.og_sweep(lq.integrator(0.3, fs=FS), MODEL, lq.Loop(FS), 0.1, ogs)
+
+
+def test_robust_integrator_at_the_lower_og_limit():
+    # og_range = (1e-3, 1): accepted; the tuned gain is stable over the range (og g < 1 for
+    # the integrator at delay 2 with leak 1: g < 1) and its reported worst ratio is the
+    # sweep's maximum over the range
+    tuned = lq.tune.tune_integrator(MODEL, lq.Loop(FS), 0.1, og_range=(1e-3, 1.0))
+    assert 0 < tuned.gain[0] < 1
+    sweep = lq.analysis.og_sweep(lq.integrator(tuned.gain, fs=FS), MODEL, lq.Loop(FS), 0.1,
+                                 np.geomspace(1e-3, 1.0, 21))
+    assert sweep.stable.all()
+    assert np.max(sweep.ratio) == pytest.approx(tuned.cost[0], rel=1e-6)
+
+
+# ------------------------------------------------------------------ split
+_SLOW, _FAST = lq.Actuator(8.0), lq.Actuator(400.0, order=2, damping=0.6)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(cutoff=0.0), "cutoff"), (dict(cutoff=np.nan), "cutoff"), (dict(cutoff="low"), "cutoff"),
+    (dict(cutoff=FS / 2), "cutoff"), (dict(cutoff=1e300), "cutoff"),
+    (dict(cutoff=5.0, damping=0.0), "damping"), (dict(cutoff=5.0, damping=np.inf), "damping"),
+    (dict(cutoff=5.0, damping=-1.0), "damping"), (dict(cutoff=5.0, fs=0.0), "fs"),
+])
+def test_split_filter_bad_input(kwargs, match):
+    args = dict(fs=FS) | kwargs
+    with pytest.raises(lq.LqgDesignError, match=match):
+        lq.controllers.split_filter(args.pop("cutoff"), **args)
+
+
+@pytest.mark.parametrize("damping", [1e-6, 0.05, 5.0, 1e4])
+def test_split_filter_contract_at_extreme_dampings(damping):
+    # accepted dampings keep the contract: unit DC gain, |F(cutoff)| = 1/sqrt(2) (measured to
+    # 3e-14), and a stable filter
+    f = lq.controllers.split_filter(10.0, fs=FS, damping=damping)
+    assert abs(f.lowpass(1.0)) == pytest.approx(1.0, abs=1e-12)
+    assert abs(f.lowpass(np.exp(2j * np.pi * 10.0 / FS))) == pytest.approx(2**-0.5, abs=1e-12)
+    assert np.max(np.abs(np.linalg.eigvals(f.lowpass.A))) < 1
+
+
+_SPLIT = lq.controllers.split_filter(5.0, fs=FS)
+_ONE = lq.integrator(0.3, fs=FS)
+_SPLIT_CTRL = lq.controllers.with_split(_ONE, _SPLIT)
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: lq.controllers.with_split("ctrl", _SPLIT), "controller"),
+    (lambda: lq.controllers.with_split(_ONE, 5.0), "split must be a SplitFilter"),
+    (lambda: lq.controllers.with_split(_ONE, lq.controllers.split_filter(5.0, fs=1000.0)),
+     "dt"),
+    (lambda: lq.controllers.with_split(_ONE, _SPLIT, compensate="M5"), "compensate"),
+    (lambda: lq.controllers.with_split(_SPLIT_CTRL, _SPLIT), "split controller"),
+    (lambda: lq.analysis.split_analysis(_ONE, MODEL, lq.Loop(FS), 0.1, slow=_SLOW, fast=_FAST),
+     "split controller"),
+    (lambda: lq.analysis.split_analysis(_SPLIT_CTRL, MODEL, lq.Loop(FS), 0.1, slow="M5",
+                                        fast=_FAST), "slow"),
+    (lambda: lq.analysis.split_analysis(_SPLIT_CTRL, MODEL, lq.Loop(FS), 0.1, slow=_SLOW,
+                                        fast=None), "fast"),
+    (lambda: lq.analysis.split_analysis(_SPLIT_CTRL, MODEL, lq.Loop(FS), -0.1, slow=_SLOW,
+                                        fast=_FAST), "noise_var"),
+    (lambda: lq.analysis.split_analysis(
+        _SPLIT_CTRL, lq.DisturbanceModel.vibration(20.0, 0.05, 3.0, fs=1000.0), lq.Loop(FS),
+        0.1, slow=_SLOW, fast=_FAST), "fs"),
+    (lambda: lq.analysis.split_analysis(_SPLIT_CTRL, lq.DisturbanceModel.stack([MODEL, MODEL]),
+                                        lq.Loop(FS), 0.1, slow=_SLOW, fast=_FAST), "channel"),
+    (lambda: lq.analysis.split_correction(_ONE, slow=_SLOW, fast=_FAST), "split controller"),
+])
+def test_split_bad_input(call, match):
+    with pytest.raises(lq.LqgDesignError, match=match):
+        call()
+
+
+def test_split_with_an_overdamped_slow_mirror_compensated():
+    # with_split compensated by a heavily overdamped slow mirror (damping 1e6, which raised
+    # ZeroDivisionError in Actuator.matrices) is the one compensated by its first-order limit
+    # (the two models differ by 2e-13, item 9's test)
+    over = lq.controllers.with_split(_ONE, _SPLIT, compensate=lq.Actuator(8.0, order=2,
+                                                                          damping=1e6))
+    first = lq.controllers.with_split(_ONE, _SPLIT, compensate=lq.Actuator(8.0))
+    f = np.linspace(0.5, FS / 2, 40)
+    z = np.exp(2j * np.pi * f / FS)
+    np.testing.assert_allclose(np.asarray(over(z)), np.asarray(first(z)), rtol=1e-9, atol=1e-12)
+
+
+# ------------------------------------------------------------------ Close
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(p=0.0), "p"), (dict(p=-0.3), "p"), (dict(p=np.nan), "p"), (dict(p=1.5), "p"),
+    (dict(p="fast"), "p"),
+    (dict(q=0.0), "q"), (dict(q=-1e-3), "q"), (dict(q=np.inf), "q"), (dict(q=0.5), "q"),
+    (dict(q=(1e-3,) * 3), "q"), (dict(q=[[1e-3]]), "q"), (dict(q="small"), "q"),
+    (dict(setpoint=1.0), "setpoint"), (dict(setpoint=-1.0), "setpoint"),
+    (dict(setpoint=np.nan), "setpoint"), (dict(setpoint="zero"), "setpoint"),
+    (dict(lag=0), "lag"), (dict(lag=1.5), "lag"), (dict(lag=True), "lag"),
+])
+def test_close_constructor_bad_input(kwargs, match):
+    with pytest.raises(lq.LqgDesignError, match=match):
+        lq.tune.Close(**kwargs)
+
+
+# ------------------------------------------------------------------ hybrid
+_TWO = lq.integrator([0.3, 0.4], fs=FS)
+
+
+@pytest.mark.parametrize("controllers, modes, match", [
+    ([], None, "controllers must be a non-empty sequence"),
+    (_ONE, None, "controllers must be a non-empty sequence"),
+    ("ab", None, r"controllers\[0\]"),
+    ([_ONE, "x"], None, r"controllers\[1\]"),
+    ([_ONE, lq.integrator(0.3, fs=1000.0)], None, "one rate"),
+    ([_ONE, _SPLIT_CTRL], None, r"controllers\[1\].*split controller"),
+    ([_ONE, _ONE], [[0], [0]], "every mode 0..1 once"),
+    ([_ONE, _ONE], [[0], [2]], "every mode 0..1 once"),
+    ([_ONE, _ONE], [[0]], "modes"),
+    ([_ONE, _TWO], [[0], [1]], r"as many as its channels: \[1, 2\]"),
+    ([_ONE, _ONE], [[0.0], [1.0]], "modes"),
+    ([_ONE, _ONE], [[True], [False]], "modes"),
+    ([_ONE, _ONE], "01", "modes"),
+    ([_ONE, _ONE], [[], [0, 1]], "modes"),
+])
+def test_hybrid_bad_input(controllers, modes, match):
+    with pytest.raises(lq.LqgDesignError, match=match):
+        lq.controllers.hybrid(controllers, modes=modes)
+
+
+def test_hybrid_in_any_mode_order_is_the_block_diagonal_controller():
+    # modes [[2], [0, 1]]: mode 2 by the first controller, modes 0, 1 by the second; its
+    # response is the permuted block diagonal of the two responses
+    h = lq.controllers.hybrid([_ONE, _TWO], modes=[[2], [0, 1]])
+    z = np.exp(2j * np.pi * np.array([3.0, 40.0]) / FS)
+    H = np.asarray(h(z))
+    one, two = np.asarray(_ONE(z)).reshape(-1), np.asarray(_TWO(z))
+    np.testing.assert_allclose(H[2, 2], one, rtol=1e-12)
+    np.testing.assert_allclose(H[:2, :2], two, rtol=1e-12)
+    assert np.all(H[2, :2] == 0) and np.all(H[:2, 2] == 0)
