@@ -43,10 +43,18 @@ import scipy.linalg as sla
 from . import _validate as v
 from .errors import LqgDesignError
 
-__all__ = ["ACTUATOR_ORDERS", "Actuator"]
+__all__ = ["ACTUATOR_MAX_DELAY", "ACTUATOR_MIN_BANDWIDTH", "ACTUATOR_ORDERS", "Actuator"]
 
 #: orders of the actuator model
 ACTUATOR_ORDERS = (1, 2)
+#: smallest finite bandwidth, relative to the frame rate, :meth:`Actuator.matrices` accepts:
+#: the discrete poles ``exp(-2 pi f_b / fs)`` are stored to an absolute rounding ``eps``, so
+#: the unit DC gain is kept to about ``eps fs / (2 pi f_b)`` (measured: 6e-11 at the limit;
+#: 1.13 instead of 1 at 1e-14 Hz and 500 Hz, infinite at 1e-20 Hz)
+ACTUATOR_MIN_BANDWIDTH = 1e-7
+#: largest extra delay in frames (each frame is one more state; a mirror's latency is a frame
+#: or two)
+ACTUATOR_MAX_DELAY = 100
 
 
 @dataclass(frozen=True)
@@ -56,8 +64,9 @@ class Actuator:
     Parameters
     ----------
     bandwidth : float
-        -3 dB bandwidth in Hz of the continuous model (> 0; ``inf`` for an ideal,
-        instantaneous actuator).
+        -3 dB bandwidth in Hz of the continuous model (> 0, and at least
+        :data:`ACTUATOR_MIN_BANDWIDTH` times the frame rate it is discretised at; ``inf``
+        for an ideal, instantaneous actuator).
     order : int
         1 (first-order low-pass) or 2 (second order).
     damping : float
@@ -67,7 +76,7 @@ class Actuator:
     stroke : float, optional
         Largest command magnitude (> 0), in the units of the mode; None for no limit.
     delay : int
-        Extra delay in frames (>= 0) on top of the loop's.
+        Extra delay in frames, in [0, :data:`ACTUATOR_MAX_DELAY`], on top of the loop's.
     """
 
     bandwidth: float
@@ -91,6 +100,9 @@ class Actuator:
         if self.stroke is not None:
             object.__setattr__(self, "stroke", v.positive("stroke", self.stroke))
         object.__setattr__(self, "delay", v.integer("delay", self.delay, minimum=0))
+        if self.delay > ACTUATOR_MAX_DELAY:
+            raise LqgDesignError(f"delay must be an integer in [0, {ACTUATOR_MAX_DELAY}] frames, "
+                                 f"got {self.delay!r}")
 
     @classmethod
     def ideal(cls, *, stroke: float | None = None) -> Actuator:
@@ -177,6 +189,11 @@ class Actuator:
             Frame rate in Hz (> 0).
         """
         fs = v.positive("fs", fs)
+        if self.bandwidth < ACTUATOR_MIN_BANDWIDTH * fs:
+            raise LqgDesignError(
+                f"bandwidth must be >= {ACTUATOR_MIN_BANDWIDTH:g} fs = "
+                f"{ACTUATOR_MIN_BANDWIDTH * fs:g} Hz at fs = {fs:g} Hz (below it the discrete "
+                f"model loses its unit DC gain to rounding), got {self.bandwidth:g}")
         if self.order == 2 and self.damping >= 1 and not math.isinf(self.bandwidth):
             Phi, Gam = self._overdamped_zoh(1.0 / fs)
             Cc, n = np.array([[1.0, 0.0]]), 2

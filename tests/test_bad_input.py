@@ -187,6 +187,8 @@ def test_overdamped_actuator_bandwidth_is_its_minus_3_db_point():
     (dict(bandwidth=10.0, stroke=-1.0), "stroke"),
     (dict(bandwidth=10.0, delay=1.0), "delay"),
     (dict(bandwidth=10.0, delay=True), "delay"),
+    # 1e9 frames of extra delay built a matrix of 1e9 states, one np.block at a time
+    (dict(bandwidth=10.0, delay=10**9), r"delay must be an integer in \[0, 100\]"),
 ])
 def test_actuator_constructor_bad_input(kwargs, match):
     with pytest.raises(lq.LqgDesignError, match=match):
@@ -204,6 +206,20 @@ def test_actuator_constructor_bad_input(kwargs, match):
 def test_actuator_method_bad_input(call, match):
     with pytest.raises(lq.LqgDesignError, match=match):
         call(lq.Actuator(10.0, order=2, damping=0.5))
+
+
+@pytest.mark.parametrize("order, damping", [(1, 0.7), (2, 0.3), (2, 3.0), (2, 1e6)])
+def test_actuator_bandwidth_down_to_the_smallest_keeps_unit_dc_gain(order, damping):
+    # a slow mirror's discrete pole exp(-2 pi f_b / fs) rounds towards 1: at 1e-14 Hz the DC
+    # gain was 1.13, at 1e-20 Hz infinite. At the smallest accepted bandwidth, 1e-7 fs, it is
+    # 1 to eps fs / (2 pi f_b) = 4e-10 (measured 6e-11); below, refused
+    for fs in (500.0, 3000.0):
+        act = lq.Actuator(1e-7 * fs, order=order, damping=damping)
+        A, B, C, D = act.matrices(fs=fs)
+        dc = (D + C @ np.linalg.solve(np.eye(A.shape[0]) - A, B))[0, 0]
+        assert dc == pytest.approx(1.0, abs=4e-10)
+        with pytest.raises(lq.LqgDesignError, match=r"bandwidth must be >= 1e-07 fs"):
+            lq.Actuator(0.9e-7 * fs, order=order, damping=damping).matrices(fs=fs)
 
 
 # ------------------------------------------------------------------ sine test
@@ -250,15 +266,15 @@ def test_sine_test_bad_arguments(kwargs, match):
     (dict(lost=3), "lost must be a sequence"), (dict(lost="01"), "lost must be a sequence"),
     (dict(lost=[-1]), "lost"), (dict(lost=[2]), "lost"),
     (dict(periods=0.0), "periods"), (dict(periods=1e12), r"2.5e\+14 for periods = 1e\+12"),
-    (dict(actuator=lq.Actuator(1e-20)), "lead-in of inf for the actuator to settle"),
-    (dict(actuator=lq.Actuator(1e-6)), r"lead-in of 2.39e\+09 for the actuator to settle"),
+    (dict(actuator=lq.Actuator(1e-20)), r"bandwidth must be >= 1e-07 fs = 5e-05 Hz"),
+    (dict(actuator=lq.Actuator(1e-4)), r"lead-in of 2.39e\+07 for the actuator to settle"),
     (dict(noise=-0.1), "noise"), (dict(drift=np.nan), "drift"),
     (dict(outliers=0.5), "outliers"), (dict(seed=1.5), "seed"),
     (dict(actuator="mirror"), "actuator"),
 ])
 def test_simulate_sine_test_bad_arguments(kwargs, match):
-    # periods = 1e12 asked numpy for 3.5 PiB (MemoryError), an actuator whose transient never
-    # settles at this rate divided by log(1) = 0, lost=3 was a TypeError
+    # periods = 1e12 asked numpy for 3.5 PiB (MemoryError), an actuator whose pole rounds to 1
+    # divided by log(1) = 0, lost=3 was a TypeError
     args = dict(actuator=lq.Actuator(10.0), freqs=_SINE_FREQS, fs=FS, amplitude=1.0)
     args.update(kwargs)
     with pytest.raises(lq.LqgDesignError, match=match):
