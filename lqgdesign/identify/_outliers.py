@@ -6,32 +6,48 @@ record of unit noise raises every second moment the identification uses by 1e12 
 and wrecks the design, so :func:`lqgdesign.tune.design` finds and repairs them first.
 
 Detection
-    Per mode, from the first difference ``Delta_j = x_{j+1} - x_j`` of the record. Its
-    robust scale is ``sigma = 1.4826 median_j |Delta_j|`` (1.4826 makes the median
-    absolute value the standard deviation of a Gaussian; ``Delta`` of a stationary
-    record has zero mean, so no centre is subtracted, which also keeps a line at the
-    Nyquist rate, whose differences take two values, from a zero scale). A
-    non-stationary record (a vibration that grows, a gust) would make its loud part
-    look outlying against the whole record's scale, so the scale at difference ``j``
-    is the largest of ``sigma`` and of the same statistic over the block of
-    :data:`OUTLIER_BLOCK` differences holding ``j`` and over its two neighbours. A
-    difference is abnormal when ``|Delta_j| > threshold * scale_j``, with the
-    threshold :data:`OUTLIER_THRESHOLD` (8). A glitch is an excursion: an abnormal
-    jump away from the signal followed, within :data:`OUTLIER_MAX_BURST` frames, by an
-    abnormal jump back to within ``threshold * scale * L`` of the level it left (``L``
-    frames spanned); its samples are the outliers. An excursion at either end of the
-    record needs no jump on its outer side. A jump that does not come back (a step,
-    or a burst longer than :data:`OUTLIER_MAX_BURST` frames), or outliers on more than
-    :data:`OUTLIER_MAX_FRACTION` of a mode's frames, cannot be told from the signal or
-    repaired sensibly: the record is refused, naming the frames.
+    Per mode, in two stages, each judging a statistic by its robust scale
+    ``1.4826 median |.|`` (1.4826 makes the median absolute value the standard deviation
+    of a Gaussian; the statistics have zero mean, so no centre is subtracted, which also
+    keeps a line at the Nyquist rate, whose differences take two values, from a zero
+    scale). A non-stationary record (a vibration that grows, a gust) would make its loud
+    part look outlying against the whole record's scale, so the scale at a sample is the
+    largest of the whole record's and of the same statistic over the block of
+    :data:`OUTLIER_BLOCK` samples holding it and its two neighbouring blocks.
 
-    Why 8: on clean records the largest ``|Delta_j| / scale_j`` stays below 5 (the
-    MICADO scenarios at magnitudes 6 to 16 with their noise, damped lines at 20 to 249
-    Hz, pure lines up to the Nyquist rate: 4.7 at most, over 10 s records), as it must
-    for near-Gaussian differences (a Gaussian sample of a million differences exceeds
-    5.3 sigma about once; 8 sigma has a probability of 1e-15 per sample). The margin
-    up to 8 leaves room for heavier tails than Gaussian. A glitch missed below it adds
-    at most ``(8 scale)^2 / n`` per glitch to the record's variance.
+    1. Jumps. The first difference ``Delta_j = x_{j+1} - x_j`` is abnormal when
+       ``|Delta_j| > threshold * scale_j``. A glitch is an excursion: an abnormal jump
+       away from the signal followed, within :data:`OUTLIER_MAX_BURST` frames, by an
+       abnormal jump back to within ``threshold * scale * L`` of the level it left
+       (``L`` frames spanned); its samples are the outliers. An excursion at either end
+       of the record needs no jump on its outer side. A jump that does not come back (a
+       step, or a burst longer than :data:`OUTLIER_MAX_BURST` frames) cannot be told
+       from the signal or repaired sensibly: the record is refused, naming the frame.
+    2. Hidden glitches. Strong vibration lines dominate the first difference (a 200 Hz
+       line of 24 mas rms gives it a scale of about 90 mas), and a glitch of a few
+       hundred mas under them would pass the first stage yet raise the noise floor a
+       hundredfold. With the first stage's outliers repaired, the AR model of the repair
+       (below) predicts each sample from its ``p`` neighbours on either side; the
+       interpolation residual ``x_t - x^_t = (1 / r_0) sum_{|k| <= p} r_|k| x_{t+k}``
+       (``r_k = sum_i c_i c_{i+k}``) is abnormal when above ``threshold`` times its own
+       scale (about 2 mas on the MICADO vibration case) and a glitch is the largest
+       residual within ``p`` samples (its echoes at the neighbours are ``r_k / r_0`` of
+       it). Repeated (at most three times) for glitches hiding one another.
+
+    Outliers on more than :data:`OUTLIER_MAX_FRACTION` of a mode's frames are refused too
+    (a record that glitchy is not one to design from), naming the first frames.
+
+    The threshold :data:`OUTLIER_THRESHOLD` is 8 for both stages. On clean records both
+    statistics stay below 6: over 432 MICADO mode records (every case, magnitudes 4 to
+    17, with and without their noise, 10 and 60 s), 485 records of single damped lines
+    (5 to 249 Hz, damping 1e-4 to 0.1, with and without noise) and pure lines up to the
+    Nyquist rate, and 20 white records of 200 000 samples, the largest ratio was 4.9 for
+    the first stage and 5.7 for the second (the interpolation residual of a line is
+    nearly its innovation sequence, and that one held a 5.6 sigma sample). Both are
+    near-Gaussian statistics: a Gaussian sample of a million exceeds 5.3 sigma about
+    once, and 8 sigma has a probability of 1e-15 per sample. The margin up to 8 leaves
+    room for heavier tails than Gaussian, and a glitch missed below it adds at most
+    ``(8 scale)^2 / n`` to the record's variance.
 
 Repair
     The outliers are replaced by least-squares AR interpolation: an AR model of order
@@ -53,6 +69,8 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
+from scipy import sparse
+from scipy.sparse import linalg as splinalg
 
 from .. import _validate as v
 from ..errors import LqgDesignError, OutlierWarning
@@ -78,6 +96,8 @@ _MAD_TO_SIGMA = 1.482602218505602
 _SHOWN = 6
 #: most windows of the record the interpolation's AR model is fitted on
 _FIT_WINDOWS = 20_000
+#: an interpolation residual below this fraction of the record's rms is rounding
+_EXACT = 1e-9
 
 
 def find_outliers(pol, *, threshold=OUTLIER_THRESHOLD) -> np.ndarray:
@@ -87,7 +107,9 @@ def find_outliers(pol, *, threshold=OUTLIER_THRESHOLD) -> np.ndarray:
     ``|Delta_j| > threshold * s_j``, ``s_j = 1.4826 max(median |Delta|, the same over
     the blocks of 256 differences at and around j)``; an outlier is a sample inside an
     abnormal jump away and an abnormal jump back (at most :data:`OUTLIER_MAX_BURST`
-    frames apart), or between such a jump and the end of the record.
+    frames apart), or between such a jump and the end of the record; then, the record
+    repaired, a sample whose AR interpolation residual is abnormal by the same rule and
+    the largest within the model's order.
 
     Parameters
     ----------
@@ -230,17 +252,18 @@ def _find(x: np.ndarray, t: float, name: str, offset: int) -> np.ndarray:
 
 
 def _scale(dx: np.ndarray) -> np.ndarray:
-    """Robust scale at each difference: the largest of the global and local ones."""
+    """Robust scale at each sample of ``dx``: the largest of the global one and the local
+    ones of its block of OUTLIER_BLOCK samples (the remainder joins the last) and the two
+    blocks beside it."""
     a = np.abs(dx)
     s = _MAD_TO_SIGMA * np.median(a)
     n_blocks = max(1, a.size // OUTLIER_BLOCK)
-    edges = np.linspace(0, a.size, n_blocks + 1).astype(int)
-    local = _MAD_TO_SIGMA * np.array([np.median(a[lo:hi])
-                                      for lo, hi in zip(edges[:-1], edges[1:], strict=True)])
+    cut = (n_blocks - 1) * OUTLIER_BLOCK
+    local = _MAD_TO_SIGMA * np.concatenate(
+        [np.median(a[:cut].reshape(n_blocks - 1, OUTLIER_BLOCK), axis=1), [np.median(a[cut:])]])
     padded = np.concatenate([[0.0], local, [0.0]])
     around = np.maximum(np.maximum(padded[:-2], padded[1:-1]), padded[2:])
-    block = np.minimum(np.searchsorted(edges, np.arange(a.size), side="right") - 1,
-                       n_blocks - 1)
+    block = np.minimum(np.arange(a.size) // OUTLIER_BLOCK, n_blocks - 1)
     return np.maximum(around[block], s)
 
 
@@ -291,6 +314,8 @@ def _mode_outliers(x: np.ndarray, t: float, label: str, offset: int) -> np.ndarr
             "bad frames, which cannot be repaired; cut the record before it or remove the jump")
     if lead:
         bad[:max(lead) + 1] = True
+    if bad.sum() <= _limit(n):
+        bad |= _hidden_outliers(x, bad, t)
     count, limit = int(bad.sum()), _limit(n)
     if count > limit:
         raise LqgDesignError(
@@ -300,20 +325,69 @@ def _mode_outliers(x: np.ndarray, t: float, label: str, offset: int) -> np.ndarr
     return bad
 
 
-def _interpolate(x: np.ndarray, bad: np.ndarray) -> np.ndarray:
-    """``x`` with the samples at ``bad`` replaced by least-squares AR interpolation."""
+def _hidden_outliers(x: np.ndarray, bad: np.ndarray, t: float) -> np.ndarray:
+    """Isolated glitches too small for the first difference but not for the AR model.
+
+    With the jumps' outliers repaired, each sample's interpolation residual from its
+    ``p`` neighbours on either side, ``x_t - x^_t = (1 / r_0) sum_{|k| <= p} r_|k| x_{t+k}``
+    (``r_k = sum_i c_i c_{i+k}``, ``c`` the AR filter), is judged by its own robust scale
+    (global and local, as the first difference's); a glitch is the largest residual
+    within ``p`` samples (its echoes at the neighbours are ``r_k / r_0`` of it).
+    """
     n = x.size
-    mean = float(np.mean(x[~bad]))
-    y = np.where(bad, 0.0, x - mean)
-    p = max(1, min(OUTLIER_AR_ORDER, n // 16))
-    # the AR fit: windows y_r .. y_{r+p} free of outliers (evenly thinned to at most
-    # _FIT_WINDOWS: the coefficients need no more), forward and backward equations
+    found = np.zeros(n, dtype=bool)
+    for _ in range(3):                       # a glitch may hide another within p samples
+        miss = bad | found
+        y = _interpolate(x, miss) if miss.any() else x.astype(float)
+        y = y - np.mean(y)
+        c = _ar_filter(y, np.zeros(n, dtype=bool))
+        p = c.size - 1
+        r = np.correlate(c, c, mode="full")             # r_{-p} .. r_p
+        res = np.correlate(y, r, mode="valid") / r[p]   # residual at t = p .. n-1-p
+        scale = _scale(res)
+        if not np.all(scale > _EXACT * np.sqrt(np.mean(y**2))):
+            # predictable to rounding (a pure line): nothing to judge by
+            return found
+        big = np.abs(res) > t * scale
+        peak = np.abs(res) >= _running_max(np.abs(res), p)
+        new = np.flatnonzero(big & peak) + p
+        new = new[~miss[new]]
+        if new.size == 0:
+            break
+        found[new] = True
+        if (bad | found).sum() > _limit(n):
+            break
+    return found
+
+
+def _running_max(a: np.ndarray, half: int) -> np.ndarray:
+    """max(a[j - half .. j + half]) at each j (the ends clipped)."""
+    win = np.lib.stride_tricks.sliding_window_view(
+        np.concatenate([np.full(half, -np.inf), a, np.full(half, -np.inf)]), 2 * half + 1)
+    return win.max(axis=1)
+
+
+def _ar_filter(y: np.ndarray, bad: np.ndarray) -> np.ndarray:
+    """Prediction-error filter ``(1, -a_1, .., -a_p)`` of the AR model of the centred ``y``,
+    fitted by forward-backward least squares on the windows free of ``bad`` samples."""
+    p = max(1, min(OUTLIER_AR_ORDER, y.size // 16))
+    # windows y_r .. y_{r+p} (evenly thinned to at most _FIT_WINDOWS: the coefficients
+    # need no more), forward and backward equations
     clean = np.flatnonzero(~np.lib.stride_tricks.sliding_window_view(bad, p + 1).any(axis=1))
     clean = clean[np.linspace(0, clean.size - 1, min(clean.size, _FIT_WINDOWS)).astype(int)]
     win = y[clean[:, None] + np.arange(p + 1)]
     lhs = np.vstack([win[:, p - 1::-1], win[:, 1:]])
     rhs = np.concatenate([win[:, p], win[:, 0]])
-    c = np.concatenate([[1.0], -np.linalg.lstsq(lhs, rhs, rcond=None)[0]])
+    return np.concatenate([[1.0], -np.linalg.lstsq(lhs, rhs, rcond=None)[0]])
+
+
+def _interpolate(x: np.ndarray, bad: np.ndarray) -> np.ndarray:
+    """``x`` with the samples at ``bad`` replaced by least-squares AR interpolation."""
+    n = x.size
+    mean = float(np.mean(x[~bad]))
+    y = np.where(bad, 0.0, x - mean)
+    c = _ar_filter(y, bad)
+    p = c.size - 1
     # forward errors e_t = sum_i c_i y_{t-i} (t = p .. n-1) and backward errors
     # b_t = sum_i c_i y_{t+i} (t = 0 .. n-1-p) holding a missing sample: e = e0 + M z
     miss = np.flatnonzero(bad)
@@ -323,15 +397,23 @@ def _interpolate(x: np.ndarray, bad: np.ndarray) -> np.ndarray:
     bwd = np.unique((miss[:, None] - shift).ravel())
     bwd = bwd[(bwd >= 0) & (bwd <= n - 1 - p)]
     e0 = np.concatenate([y[fwd[:, None] - shift] @ c, y[bwd[:, None] + shift] @ c])
-    M = np.zeros((e0.size, miss.size))
-    cols = np.broadcast_to(np.arange(miss.size)[:, None], (miss.size, p + 1))
+    # M is sparse (2 (p + 1) entries per column): the normal equations, banded
+    rows, cols, vals = [], [], []
+    k = np.broadcast_to(np.arange(miss.size)[:, None], (miss.size, p + 1))
     coef = np.broadcast_to(c, (miss.size, p + 1))
     t = miss[:, None] + shift                                      # forward rows of each z
     ok = (t >= p) & (t < n)
-    np.add.at(M, (np.searchsorted(fwd, t[ok]), cols[ok]), coef[ok])
+    rows.append(np.searchsorted(fwd, t[ok]))
+    cols.append(k[ok])
+    vals.append(coef[ok])
     t = miss[:, None] - shift                                      # backward rows
     ok = (t >= 0) & (t <= n - 1 - p)
-    np.add.at(M, (fwd.size + np.searchsorted(bwd, t[ok]), cols[ok]), coef[ok])
+    rows.append(fwd.size + np.searchsorted(bwd, t[ok]))
+    cols.append(k[ok])
+    vals.append(coef[ok])
+    M = sparse.csr_array((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                         shape=(e0.size, miss.size))
+    z = np.atleast_1d(splinalg.spsolve((M.T @ M).tocsc(), -(M.T @ e0)))
     out = x.astype(float, copy=True)
-    out[miss] = np.linalg.lstsq(M, -e0, rcond=None)[0] + mean
+    out[miss] = z + mean
     return out
