@@ -123,9 +123,9 @@ class Actuator:
     def continuous(self):
         """``(A_c, B_c, C_c)`` of the continuous model (empty for an ideal actuator).
 
-        Second order: the companion form ``[[0, 1], [-w_n^2, -2 zeta w_n]]`` for
-        ``zeta < 1``, the cascade ``[[-p_1, p_1], [0, -p_2]]``, ``B_c = [0, p_2]^T``
-        (module docstring) from ``zeta = 1`` up.
+        Second order: for ``zeta < 1`` the states position and velocity over ``w_n``,
+        ``A_c = w_n [[0, 1], [-1, -2 zeta]]``, ``B_c = [0, w_n]^T``; from ``zeta = 1`` up
+        the cascade ``[[-p_1, p_1], [0, -p_2]]``, ``B_c = [0, p_2]^T`` (module docstring).
 
         Raises
         ------
@@ -149,7 +149,9 @@ class Actuator:
                     np.array([[1.0, 0.0]]))
         b = 1 - 2 * z * z                          # in (-1, 1]: b + hypot(b, 1) >= 0.41
         wn = wb / math.sqrt(b + math.hypot(b, 1.0))
-        return (np.array([[0.0, 1.0], [-wn * wn, -2 * z * wn]]), np.array([[0.0], [wn * wn]]),
+        # states (position, velocity / w_n): every entry of order w_n, where the companion
+        # form's w_n^2 made the ZOH lose eps (w_n T)^2 of the DC gain (1e-7 at 1e10 Hz)
+        return (wn * np.array([[0.0, 1.0], [-1.0, -2 * z]]), np.array([[0.0], [wn]]),
                 np.array([[1.0, 0.0]]))
 
     def _real_poles(self) -> tuple[float, float, float]:

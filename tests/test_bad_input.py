@@ -208,6 +208,18 @@ def test_actuator_method_bad_input(call, match):
         call(lq.Actuator(10.0, order=2, damping=0.5))
 
 
+@pytest.mark.parametrize("bandwidth", [1e5, 1e7, 1e10, 1e13])
+@pytest.mark.parametrize("damping", [0.05, 0.3, 0.999])
+def test_very_fast_underdamped_actuator_is_the_ideal_one(bandwidth, damping):
+    # a mirror far faster than the frame reaches the held command within it: the transient
+    # left at the end of the frame is exp(-zeta w_n T) <= exp(-60), so the response is 1 to
+    # rounding. The companion form's w_n^2 entries lost eps (w_n T)^2 of it (DC gain 1 + 1.2e-7
+    # at 1e10 Hz); with the velocity scaled by w_n the ZOH is exact to rounding
+    act = lq.Actuator(bandwidth, order=2, damping=damping)
+    f = np.linspace(0.0, FS / 2, 51)
+    np.testing.assert_allclose(act.response(f, fs=FS), 1.0, rtol=0, atol=1e-15)
+
+
 @pytest.mark.parametrize("order, damping", [(1, 0.7), (2, 0.3), (2, 3.0), (2, 1e6)])
 def test_actuator_bandwidth_down_to_the_smallest_keeps_unit_dc_gain(order, damping):
     # a slow mirror's discrete pole exp(-2 pi f_b / fs) rounds towards 1: at 1e-14 Hz the DC
