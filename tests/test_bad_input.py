@@ -309,7 +309,8 @@ def _ar2_record(n=3000, seed=0):
     lambda p: lq.identify.noise_variance(p, fs=FS),
     lambda p: lq.identify.select_order(p, [2, 4], fs=FS),
     lambda p: lq.identify.refine(lq.identify.ar(_ar2_record(), 2, fs=FS).model, p),
-], ids=["ar", "subspace", "noise_variance", "select_order", "refine"])
+    lambda p: lq.analysis.replay_variance(lq.integrator(0.3, fs=FS), p, lq.Loop(FS, 2), 1.0),
+], ids=["ar", "subspace", "noise_variance", "select_order", "refine", "replay_variance"])
 def test_a_huge_sample_is_refused_as_too_large_not_as_nan(call):
     # issue 16 item 17: a finite 1e300 sample overflowed inside and was reported as "must
     # not contain NaN or infinite" (ar), or raised scipy's ValueError (subspace); the limit
@@ -320,6 +321,14 @@ def test_a_huge_sample_is_refused_as_too_large_not_as_nan(call):
                        match=r"pol must have samples of magnitude <= 1e\+100 .* got 1e\+300 at "
                              r"sample 1234 of mode 0"):
         call(pol)
+
+
+def test_a_huge_sample_in_a_psd_estimate_is_refused_as_too_large():
+    # welch_psd (Telemetry.disturbance_psd, the report's PSD figure) names the limit too
+    x = _ar2_record()
+    x[7] = 1e300
+    with pytest.raises(lq.LqgDesignError, match=r"x must have samples of magnitude <= 1e\+100"):
+        lq.telemetry.welch_psd(x, fs=FS)
 
 
 def test_a_telemetry_record_with_a_huge_sample_is_refused_when_computed_on():

@@ -62,7 +62,7 @@ def replay_variance(controller, pol, loop: Loop, noise_var, *, start: int = 0) -
     (n_modes,) array
     """
     require_loop(loop)
-    p = v.series("pol", pol, min_length=2)
+    p = v.series("pol", pol, min_length=2, max_abs=v.MAX_SAMPLE)
     start = v.integer("start", start, minimum=0)
     if start > p.shape[0] - 2:
         raise LqgDesignError(

@@ -84,7 +84,7 @@ def welch_psd(x, *, fs, nperseg=None, window="hann", overlap=0.5,
         (n_freqs, n_modes); see the module docstring for the exact estimator.
     """
     fs = v.positive("fs", fs)
-    data = v.series("x", x, min_length=2)
+    data = v.series("x", x, min_length=2, max_abs=v.MAX_SAMPLE)
     n = data.shape[0]
     if nperseg is None:
         nperseg = default_nperseg(n, fs=fs)
