@@ -66,7 +66,7 @@ def tune_integrator(disturbance, loop: Loop, noise_var, *, tune_leak: bool = Fal
     tune_leak : bool
         Tune the leak too (else leak 1).
     og_range : (float, float), optional
-        Interval of true og for the robust tuning, ``0 < lo < hi``.
+        Interval of true og for the robust tuning, ``1e-3 <= lo < hi <= 1e3``.
 
     Returns
     -------
