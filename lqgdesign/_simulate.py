@@ -14,7 +14,8 @@ block (lifted) recursion, with no Python step per sample; a time-varying OG or a
 saturation runs the same equations frame by frame. With saturation the
 controller's internal state keeps its own, unclipped, command (no anti-windup).
 An unstable linear loop is simulated as it is (its signals diverge, to inf if
-long enough) with a RuntimeWarning.
+long enough) with a RuntimeWarning; a frame-by-frame run (time-varying OG, saturation,
+CLOSE) that overflows gets one RuntimeWarning naming the frame.
 """
 
 from __future__ import annotations
@@ -69,7 +70,8 @@ class SimulationResult:
 def _rms(series) -> np.ndarray:
     """Rms over time (axis 0) of every channel, flattened."""
     x = series.reshape(series.shape[0], -1)
-    return np.sqrt(np.mean(x**2, axis=0))
+    with np.errstate(over="ignore"):                  # a diverged run's rms is inf
+        return np.sqrt(np.mean(x**2, axis=0))
 
 
 def simulate(controller, d, loop: Loop, noise_var=0.0, *, noise=None, seed=None,
@@ -101,9 +103,9 @@ def simulate(controller, d, loop: Loop, noise_var=0.0, *, noise=None, seed=None,
     adapt : lqgdesign.tune.Close, optional
         Adapts the gain of a (leaky) integrator controller frame by frame from the
         measurement (CLOSE); the result's ``gains`` holds the gain of each frame. Any
-        object with ``start(gains, delay)`` returning a state with ``step(y) -> gains``
-        is accepted (the simulator comes before the tuning stage, so it does not import
-        ``Close``).
+        object with ``start(gains, loop, leak)`` (the controller's initial gains and leaks
+        per mode, and ``loop``) returning a state with ``step(y) -> gains`` is accepted
+        (the simulator comes before the tuning stage, so it does not import ``Close``).
 
     Examples
     --------
@@ -150,8 +152,9 @@ def simulate(controller, d, loop: Loop, noise_var=0.0, *, noise=None, seed=None,
         if not hasattr(adapt, "start"):
             raise LqgDesignError(f"adapt must be a lqgdesign.tune.Close, got {adapt!r}")
         leak, g0 = _integrator_parts(mats)
-        r, u, y, gains = _adaptive_integrator(leak, adapt.start(g0, loop.delay), loop.delay,
+        r, u, y, gains = _adaptive_integrator(leak, adapt.start(g0, loop, leak), loop.delay,
                                               d, w, og_t, sat, s)
+        _warn_if_diverged(r)
     elif og_series is None and sat is None:
         cl = closed_loop_matrices(controller, loop)
         if not cl.stable:
@@ -166,6 +169,7 @@ def simulate(controller, d, loop: Loop, noise_var=0.0, *, noise=None, seed=None,
         r, u, y = out[:, :m], out[:, m:2 * m] + s, out[:, 2 * m:]
     else:
         r, u, y = _step_by_step(mats, loop.delay, d, w, og_t, sat, s)
+        _warn_if_diverged(r)
     shape = (lambda a: a[:, 0].copy()) if one_d else (lambda a: np.ascontiguousarray(a))
     return SimulationResult(shape(r), shape(u), shape(y), loop.fs,
                             None if gains is None else shape(gains))
@@ -310,8 +314,10 @@ def _noise(noise, noise_var, d, seed):
     return v.rng(seed).standard_normal((n_steps, m)) * sd if np.any(sd) else np.zeros_like(d)
 
 
+@np.errstate(over="ignore", invalid="ignore")
 def _step_by_step(mats, delay, d, w, og_t, sat, s):
-    """The loop equations frame by frame (time-varying OG, saturation)."""
+    """The loop equations frame by frame (time-varying OG, saturation; a diverging loop
+    overflows quietly and the caller warns once)."""
     A, B, C, D = mats
     n_steps, m = d.shape
     x = np.zeros(A.shape[0])
@@ -337,14 +343,26 @@ def _integrator_parts(mats):
     A, B, C, D = mats
     m = D.shape[0]
     ok = A.shape == (m, m) and all(np.allclose(M, np.diag(np.diag(M)), atol=0) for M in mats)
-    if not ok or not (np.allclose(A, C) and np.allclose(B, D)) or np.any(np.diag(D) <= 0):
+    if (not ok or not (np.allclose(A, C) and np.allclose(B, D)) or np.any(np.diag(D) <= 0)
+            or np.any(np.diag(A) <= 0) or np.any(np.diag(A) > 1)):
         raise LqgDesignError("adapt needs a leaky integrator controller "
-                             "(lqgdesign.integrator), one state per mode")
+                             "(lqgdesign.integrator: gain > 0, leak in (0, 1]), one state "
+                             "per mode")
     return np.diag(A).copy(), np.diag(D).copy()
 
 
+def _warn_if_diverged(r):
+    """One warning, of the simulator's own, when a frame-by-frame run overflowed."""
+    if not np.all(np.isfinite(r)):
+        k = int(np.argmax(~np.all(np.isfinite(r.reshape(r.shape[0], -1)), axis=1)))
+        warnings.warn(f"the closed loop diverged: the simulated signals overflowed from frame "
+                      f"{k} on", RuntimeWarning, stacklevel=3)
+
+
+@np.errstate(over="ignore", invalid="ignore")
 def _adaptive_integrator(leak, state, delay, d, w, og_t, sat, s):
-    """The loop frame by frame with ``u_k = leak u_{k-1} + g_k y_k`` and ``g`` adapted."""
+    """The loop frame by frame with ``u_k = leak u_{k-1} + g_k y_k`` and ``g`` adapted
+    (a diverging loop overflows quietly; the caller warns once)."""
     n_steps, m = d.shape
     u_ctrl = np.zeros(m)
     u_hist = np.zeros((n_steps + delay, m))   # applied commands, u_hist[k + delay] = u_k

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -120,3 +122,19 @@ def test_simulate_bad_input(kwargs, match):
 def test_simulate_rate_mismatch():
     with pytest.raises(lq.LqgDesignError, match="dt"):
         lq.simulate(lq.integrator(0.3, fs=1000.0), np.zeros(10), lq.Loop(FS, 2))
+
+
+def test_a_diverging_frame_by_frame_run_warns_once():
+    # an og series of 3 puts the integrator at gain 0.9 past its limit (poles of modulus
+    # sqrt(2.7)): over 3000 frames the signals overflow. One warning of the simulator's,
+    # naming the frame, and none of numpy's overflow warnings
+    d = MODEL.simulate(3000, seed=3)[:, 0]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        run = lq.simulate(lq.integrator(0.9, fs=FS), d, lq.Loop(FS, 2), NOISE_VAR, seed=4,
+                          og=np.full(3000, 3.0))
+    assert len(caught) == 1 and caught[0].category is RuntimeWarning
+    first = int(np.argmax(~np.isfinite(run.residual)))
+    assert str(caught[0].message) == (f"the closed loop diverged: the simulated signals "
+                                      f"overflowed from frame {first} on")
+    assert not np.isfinite(run.rms()[0])
