@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import importlib.metadata
+import os
+from pathlib import Path
 
 project = "lqgdesign"
 author = "the lqgdesign developers"
@@ -15,11 +17,33 @@ extensions = [
     "sphinx.ext.autosummary",
     "sphinx.ext.mathjax",
     "numpydoc",
-    "myst_parser",
+    "myst_nb",                          # MyST markdown (it sets up myst_parser) and notebooks
 ]
-source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
+source_suffix = {".rst": "restructuredtext", ".md": "myst-nb"}
 exclude_patterns = ["_build", "_generated"]
 myst_heading_anchors = 3
+
+# -- executed pages: the tutorials and the worked example are text notebooks (a
+#    ``file_format: mystnb`` header, ``{code-cell}`` blocks), run at every build in a
+#    temporary folder (they write files) so that each page shows what its code prints and
+#    draws. A cell that raises fails the build (``sphinx-build -T`` prints the cell's
+#    traceback), so does a cell taking more than 5 minutes. LQGDESIGN_DOCS_EXECUTE=cache
+#    reuses the outputs of an earlier build whose code was the same
+#    (docs/_build/.jupyter_cache), for quick rebuilds of the prose.
+nb_execution_mode = os.environ.get("LQGDESIGN_DOCS_EXECUTE", "force")
+nb_execution_cache_path = str(Path(__file__).parent / "_build" / ".jupyter_cache")
+nb_execution_in_temp = True
+nb_execution_raise_on_error = True
+nb_execution_timeout = 300
+nb_merge_streams = True
+nb_output_stderr = "warn"               # a warning printed by a page fails the -W build
+
+# the kernels log a warning at every start (their sockets on localhost are not encrypted):
+# a profile of their own, under _build, keeps their log to errors
+_profile = Path(__file__).parent / "_build" / ".ipython" / "profile_default"
+_profile.mkdir(parents=True, exist_ok=True)
+(_profile / "ipython_kernel_config.py").write_text('c.IPKernelApp.log_level = "ERROR"\n')
+os.environ["IPYTHONDIR"] = str(_profile.parent)
 
 autosummary_generate = True
 autosummary_ignore_module_all = False    # document what each __all__ lists
@@ -38,10 +62,9 @@ templates_path = ["_templates"]
 # -- the studies' figures: their quick runs, made at build time (LQGDESIGN_DOCS_STUDIES=0
 #    skips them and leaves a note instead)
 def _study_figures():
-    import os
+    import shutil
     import subprocess
     import sys
-    from pathlib import Path
 
     here = Path(__file__).parent
     out = here / "_generated"
@@ -52,10 +75,16 @@ def _study_figures():
     for name in names:
         folder = out / "studies" / name
         if os.environ.get("LQGDESIGN_DOCS_STUDIES", "1") != "0":
-            folder.mkdir(parents=True, exist_ok=True)
-            subprocess.run([sys.executable, str(here.parent / "studies" / f"{name}.py"),
-                            "--quick", "--output", str(folder)], check=True,
-                           capture_output=True)
+            # a fresh folder: a study's sweep resumes only its own output, and an earlier
+            # build's may come from other code
+            shutil.rmtree(folder, ignore_errors=True)
+            folder.mkdir(parents=True)
+            run = subprocess.run([sys.executable, str(here.parent / "studies" / f"{name}.py"),
+                                  "--quick", "--output", str(folder)], capture_output=True,
+                                 text=True)
+            if run.returncode:
+                raise RuntimeError(f"studies/{name}.py --quick failed (exit {run.returncode}):"
+                                   f"\n{run.stderr[-3000:]}")
         pngs = sorted(folder.glob("*.png")) if folder.is_dir() else []
         lines.append(f"## {name}\n")
         lines += [f"![{name}](studies/{name}/{p.name})\n" for p in pngs] or [
@@ -86,3 +115,25 @@ def _reexported() -> set:
 
 
 autosummary_context = {"reexported": _reexported()}
+
+
+def _check_executed(app, doctree):
+    """An executed page must show what its code prints and draws: a page of code cells
+    without a printed output or a figure warns, which fails the ``-W`` build."""
+    from docutils import nodes
+    from sphinx.util import logging
+
+    docname = app.env.docname
+    if "kernelspec" not in app.env.metadata.get(docname, {}):
+        return
+    printed = any("stream" in node["classes"] for node in doctree.findall(nodes.literal_block))
+    drawn = next(doctree.findall(nodes.image), None) is not None
+    if not (printed and drawn):
+        logging.getLogger(__name__).warning(
+            "executed page %s shows %s", docname,
+            "no printed output and no figure" if not (printed or drawn)
+            else "no printed output" if not printed else "no figure", location=docname)
+
+
+def setup(app):
+    app.connect("doctree-read", _check_executed)
