@@ -29,6 +29,7 @@ from .errors import (
     OutlierWarning,
     RiccatiError,
     UnstableError,
+    UnstableLoopWarning,
 )
 from .loop import Loop
 from .models import DisturbanceModel, InnovationForm, Psd
@@ -40,12 +41,12 @@ from .tune import Design, best_integrator_gain, design
 __version__ = VERSION
 
 __all__ = [
-    "Actuator", "DataFileError", "Design", "DisturbanceModel", "InnovationForm",
-    "KalmanPredictor", "Loop", "LqgDesignError", "LqgDesignWarning", "Margins",
-    "OutlierWarning", "Psd", "RiccatiError",
-    "RiccatiSolution", "SimulationResult", "SineProbe", "SplitSimulationResult", "SweepError",
-    "Telemetry", "UnstableError", "analysis", "best_integrator_gain", "closed_loop",
-    "controllers", "design", "disturbances", "from_rtc_form", "identify", "integrator",
-    "kalman_predictor", "lqg", "margins", "minimum_variance", "residual_variance", "scenarios",
-    "simulate", "simulate_split", "sweep", "telemetry", "to_rtc_form", "tune",
+    "Actuator", "DataFileError", "Design", "DisturbanceModel", "InnovationForm", "KalmanPredictor",
+    "Loop", "LqgDesignError", "LqgDesignWarning", "Margins", "OutlierWarning", "Psd",
+    "RiccatiError", "RiccatiSolution", "SimulationResult", "SineProbe", "SplitSimulationResult",
+    "SweepError", "Telemetry", "UnstableError", "UnstableLoopWarning", "analysis",
+    "best_integrator_gain", "closed_loop", "controllers", "design", "disturbances",
+    "from_rtc_form", "identify", "integrator", "kalman_predictor", "lqg", "margins",
+    "minimum_variance", "residual_variance", "scenarios", "simulate", "simulate_split", "sweep",
+    "telemetry", "to_rtc_form", "tune",
 ]

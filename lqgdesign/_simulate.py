@@ -14,8 +14,9 @@ block (lifted) recursion, with no Python step per sample; a time-varying OG or a
 saturation runs the same equations frame by frame. With saturation the
 controller's internal state keeps its own, unclipped, command (no anti-windup).
 An unstable linear loop is simulated as it is (its signals diverge, to inf if
-long enough) with a RuntimeWarning; a frame-by-frame run (time-varying OG, saturation,
-CLOSE) that overflows gets one RuntimeWarning naming the frame.
+long enough) with an :class:`~lqgdesign.errors.UnstableLoopWarning` (a ``RuntimeWarning``); a
+frame-by-frame run (time-varying OG, saturation, CLOSE) that overflows gets one such warning
+naming the frame.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from ._linsim import lsim
 from .analysis._closed_loop import closed_loop_matrices
 from .analysis._split import _actuated
 from .controllers._base import as_statespace, controller_matrices
-from .errors import LqgDesignError
+from .errors import LqgDesignError, UnstableLoopWarning
 from .loop import Loop, require_loop
 from .probes import SineProbe
 
@@ -159,7 +160,7 @@ def simulate(controller, d, loop: Loop, noise_var=0.0, *, noise=None, seed=None,
         cl = closed_loop_matrices(controller, loop)
         if not cl.stable:
             warnings.warn("the closed loop is unstable: the simulated signals diverge "
-                          "(check lqgdesign.analysis.is_stable first)", RuntimeWarning,
+                          "(check lqgdesign.analysis.is_stable first)", UnstableLoopWarning,
                           stacklevel=2)
         # a probe s enters the loop as the disturbance d_k - s_{k-1}: r_k = d_k - u_{k-1}
         # - s_{k-1} and y_k = og (d_{k-delay+1} - s_{k-delay} - u_{k-delay}) + w_k
@@ -356,7 +357,7 @@ def _warn_if_diverged(r):
     if not np.all(np.isfinite(r)):
         k = int(np.argmax(~np.all(np.isfinite(r.reshape(r.shape[0], -1)), axis=1)))
         warnings.warn(f"the closed loop diverged: the simulated signals overflowed from frame "
-                      f"{k} on", RuntimeWarning, stacklevel=3)
+                      f"{k} on", UnstableLoopWarning, stacklevel=3)
 
 
 @np.errstate(over="ignore", invalid="ignore")

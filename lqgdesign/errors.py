@@ -10,7 +10,7 @@ from __future__ import annotations
 
 __all__ = [
     "DataFileError", "LqgDesignError", "LqgDesignWarning", "OutlierWarning", "RiccatiError",
-    "UnstableError",
+    "UnstableError", "UnstableLoopWarning",
 ]
 
 
@@ -36,3 +36,7 @@ class LqgDesignWarning(UserWarning):
 
 class OutlierWarning(LqgDesignWarning):
     """Outlying samples (glitches) were found in a record and repaired before use."""
+
+
+class UnstableLoopWarning(LqgDesignWarning, RuntimeWarning):
+    """A simulated closed loop is unstable or has diverged (its signals overflow)."""

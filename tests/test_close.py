@@ -230,6 +230,6 @@ def test_above_og_1_the_range_holds_but_the_loop_may_diverge(og):
         run = lq.simulate(lq.integrator(1.0, fs=FS), d, loop, 0.1, seed=5,
                           adapt=Close(q=1e-6))
     assert [str(w.message)[:28] for w in caught] == ["the closed loop diverged: th"]
-    assert caught[0].category is RuntimeWarning
+    assert caught[0].category is lq.UnstableLoopWarning
     assert not np.all(np.isfinite(run.residual))
     assert np.all(run.gains > 0) and np.all(run.gains <= 1.0)

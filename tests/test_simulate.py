@@ -33,7 +33,7 @@ def test_long_run_matches_exact_variance(kind, delay, og):
     exact = lq.residual_variance(ctrl, MODEL, loop, NOISE_VAR)[0]
     d = MODEL.simulate(N_STEPS, seed=delay * 10 + int(4 * og))[:, 0]
     if not np.isfinite(exact):
-        with pytest.warns(RuntimeWarning, match="unstable"):
+        with pytest.warns(lq.UnstableLoopWarning, match="unstable"):
             res = lq.simulate(ctrl, d, loop, NOISE_VAR, seed=7)
         rho = spectral_radius(closed_loop_matrices(ctrl, loop).A)
         assert rho > 1.0
@@ -133,7 +133,7 @@ def test_a_diverging_frame_by_frame_run_warns_once():
         warnings.simplefilter("always")
         run = lq.simulate(lq.integrator(0.9, fs=FS), d, lq.Loop(FS, 2), NOISE_VAR, seed=4,
                           og=np.full(3000, 3.0))
-    assert len(caught) == 1 and caught[0].category is RuntimeWarning
+    assert len(caught) == 1 and caught[0].category is lq.UnstableLoopWarning
     first = int(np.argmax(~np.isfinite(run.residual)))
     assert str(caught[0].message) == (f"the closed loop diverged: the simulated signals "
                                       f"overflowed from frame {first} on")

@@ -50,7 +50,7 @@ settles (from 1.0: 1300 frames, 1e117; with ``q = 0.1``, 20 frames and 1e3). A s
 near -1 asks for an anti-correlated measurement and holds the gain near ``g_max`` (at
 ``og = 1`` the loop then sits at its stability limit; at ``og > 1`` it diverges); one near
 +1 drives it towards 0 (the open loop). A run whose
-signals overflow ends with one RuntimeWarning from the simulator.
+signals overflow ends with one UnstableLoopWarning from the simulator.
 
 The critical lag. An integrator ``g / (1 - z^-1)`` behind a total delay of ``delay``
 frames (this toolbox's ``delay``, the MICADO value 2) reaches its phase crossover at
