@@ -248,6 +248,9 @@ def test_design_hybrid_repairs_the_record_once():
     (w,) = [w for w in caught if issubclass(w.category, lq.OutlierWarning)]
     assert "2 outlying samples in modes 0, 2" in str(w.message)
     assert "frames 1000, 2000" in str(w.message)
+    assert np.array_equal(np.argwhere(hyb.outliers), [[1000, 0], [2000, 2]])
+    assert np.flatnonzero(hyb.designs[0].outliers).tolist() == [1000]
+    assert not hyb.designs[1].outliers.any() and not ref.outliers.any()
     np.testing.assert_allclose(hyb.gains, ref.gains, rtol=1e-3)
     exact = lq.residual_variance(hyb.controller, model, LOOP, 0.16)
     best = lq.residual_variance(ref.controller, model, LOOP, 0.16)

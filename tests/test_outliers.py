@@ -243,6 +243,9 @@ def test_design_repairs_the_issue_spike():
         assert "1 outlying sample repaired" in text and "frame 3000" in text
         assert "\n" not in text and w.filename == __file__
         assert ratio(des.controller) < 1.2
+        assert des.outliers.shape == (6000, 1)
+        assert np.flatnonzero(des.outliers).tolist() == [3000]
+        assert "1 outlying POL sample(s) repaired" in des.summary()
     # the estimated noise is the clean record's to within the repair's effect (1e-3)
     assert des.noise_var[0] == 1.0
     with warnings.catch_warnings():
@@ -255,11 +258,13 @@ def test_design_on_a_clean_record_is_unchanged():
     # no outlier: the record is used as it is, so the design is the same, with no warning
     from lqgdesign.identify._outliers import _repair_record
     data = issue_record()[:, None]
-    assert _repair_record(data) is data
+    fixed, mask = _repair_record(data)
+    assert fixed is data and not mask.any()
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         des = lq.design(issue_record(), fs=FS, **SMALL)
     assert ratio(des.controller) < 1.05
+    assert not des.outliers.any() and "outlying" not in des.summary()
 
 
 def test_design_with_several_glitches_a_burst_and_both_ends():

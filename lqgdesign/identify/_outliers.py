@@ -202,14 +202,16 @@ def repair_outliers(pol, *, mask=None, threshold=OUTLIER_THRESHOLD) -> np.ndarra
 
 # ------------------------------------------------------------------ for design()
 def _repair_record(data, *, name="pol", offset=0, stacklevel=3):
-    """``data`` (2-D, finite) with its outliers repaired, warning once if there were any.
+    """``(repaired, mask)``: ``data`` (2-D, finite) with its outliers repaired, warning once
+    if there were any, and the mask of the repaired samples.
 
     ``offset`` is added to the row numbers named in the messages (a Telemetry's POL row
-    ``i`` is its frame ``i + delay``). Returns ``data`` itself when nothing was found.
+    ``i`` is its frame ``i + delay``). ``repaired`` is ``data`` itself when nothing was
+    found.
     """
     bad = _find(data, OUTLIER_THRESHOLD, name, offset)
     if not bad.any():
-        return data
+        return data, bad
     fixed = repair_outliers(data, mask=bad)
     rows = np.flatnonzero(bad.any(axis=1)) + offset
     modes = np.flatnonzero(bad.any(axis=0))
@@ -222,7 +224,7 @@ def _repair_record(data, *, name="pol", offset=0, stacklevel=3):
         f"{OUTLIER_THRESHOLD:g} robust sigmas of the frame-to-frame change from their "
         "neighbours, see lqgdesign.identify.find_outliers)",
         OutlierWarning, stacklevel=stacklevel)
-    return fixed
+    return fixed, bad
 
 
 # ------------------------------------------------------------------ internals

@@ -50,6 +50,7 @@ optimistic, since the same held-out data choose among the candidates).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 import warnings
@@ -161,6 +162,9 @@ class Design:
         Interval of true og keeping the loop stable (the margins at og = 1). A
         controller coupling modes has no per-loop margins: NaN for a nominal design,
         and ``og_range`` itself (checked stable on a fine grid) for a robust one.
+    outliers : (n_steps, n_modes) bool array or None
+        The POL samples repaired before the design (step 0 of the module docstring):
+        True where a glitch was replaced; all False for a clean record.
     """
 
     controller: control.StateSpace
@@ -181,6 +185,7 @@ class Design:
     og_model: float = 1.0
     worst_ratio: float = float("nan")
     stable_range: tuple[float, float] = (float("nan"), float("nan"))
+    outliers: np.ndarray | None = None
 
     def summary(self) -> str:
         """A short human-readable account of the design and the best candidates."""
@@ -193,6 +198,11 @@ class Design:
             + (f", horizon {self.horizon}" if self.horizon else "")
             + f"), fudge {self.fudge:.4g}",
             f"  loop: fs {self.loop.fs:g} Hz, delay {self.loop.delay}",
+        ]
+        if self.outliers is not None and self.outliers.any():
+            lines.append(f"  {int(self.outliers.sum())} outlying POL sample(s) repaired "
+                         "before the design")
+        lines += [
             "  noise variance: " + ", ".join(f"{x:.4g}" for x in self.noise_var)
             + " (filter: " + ", ".join(f"{x:.4g}" for x in self.filter_noise_var) + ")",
             "  predicted residual variance (held out): "
@@ -291,10 +301,11 @@ def design(pol, *, fs=None, delay=None, noise_var=None, orders=None, fudges=None
     True
     """
     t_start = time.perf_counter()
-    data, fs, delay = _input(pol, fs, delay)
-    return _design(data, fs=fs, delay=delay, noise_var=noise_var, orders=orders,
-                   fudges=fudges, method=method, refine=refine, holdout=holdout,
-                   progress=progress, fine=fine, og_range=og_range, t_start=t_start)
+    data, fs, delay, mask = _input(pol, fs, delay)
+    des = _design(data, fs=fs, delay=delay, noise_var=noise_var, orders=orders,
+                  fudges=fudges, method=method, refine=refine, holdout=holdout,
+                  progress=progress, fine=fine, og_range=og_range, t_start=t_start)
+    return dataclasses.replace(des, outliers=mask)
 
 
 def _design(data, *, fs, delay, noise_var, orders, fudges, method, refine, holdout, progress,
@@ -566,9 +577,10 @@ def _between(grid, best):
 
 # ---------------------------------------------------------------------- inputs
 def _input(pol, fs, delay, *, stacklevel=4):
-    """The POL array (2-D, outliers repaired, mean removed), fs and delay, from an array or
-    a Telemetry; an :class:`~lqgdesign.errors.OutlierWarning` (at ``stacklevel``) when
-    outliers were repaired (:func:`lqgdesign.identify.find_outliers`)."""
+    """The POL array (2-D, outliers repaired, mean removed), fs, delay and the mask of the
+    repaired samples, from an array or a Telemetry; an
+    :class:`~lqgdesign.errors.OutlierWarning` (at ``stacklevel``) when outliers were
+    repaired (:func:`lqgdesign.identify.find_outliers`)."""
     name, offset = "pol", 0
     if isinstance(pol, Telemetry):
         t_fs, t_delay = pol.fs, pol.delay
@@ -585,8 +597,9 @@ def _input(pol, fs, delay, *, stacklevel=4):
     delay = v.integer("delay", 2 if delay is None else delay, minimum=1)
     data = v.series("pol", pol, min_length=DESIGN_MIN_STEPS)
     # before the mean is removed: one 1e300 sample would take every other sample's digits
-    data = _repair_record(data, name=name, offset=offset, stacklevel=stacklevel)
-    return v.centred_series("pol", data, min_length=DESIGN_MIN_STEPS), fs, delay
+    data, mask = _repair_record(data, name=name, offset=offset, stacklevel=stacklevel)
+    mask.setflags(write=False)
+    return v.centred_series("pol", data, min_length=DESIGN_MIN_STEPS), fs, delay, mask
 
 
 def _noise_var(data, fs, noise_var) -> np.ndarray:

@@ -72,6 +72,9 @@ class HybridDesign:
         The loop designed for.
     time : float
         Seconds the design took.
+    outliers : (n_steps, n_modes) bool array or None
+        The POL samples repaired before the design (glitches, see :func:`design`): True
+        where a sample was replaced; all False for a clean record.
     """
 
     controller: control.StateSpace
@@ -85,6 +88,7 @@ class HybridDesign:
     og_range: tuple | None
     loop: Loop
     time: float
+    outliers: np.ndarray | None = None
 
 
 def design_hybrid(pol, *, fs=None, delay=None, lqg_modes=None, leak=HYBRID_LEAK,
@@ -156,7 +160,7 @@ def design_hybrid(pol, *, fs=None, delay=None, lqg_modes=None, leak=HYBRID_LEAK,
         Outlying samples were repaired (once for the record, as :func:`design` says).
     """
     t_start = time.perf_counter()
-    data, fs, delay = _input(pol, fs, delay)
+    data, fs, delay, mask = _input(pol, fs, delay)
     m = data.shape[1]
     say = _progress(progress)
     lqg_set = _lqg_modes(lqg_modes, m)
@@ -195,6 +199,9 @@ def design_hybrid(pol, *, fs=None, delay=None, lqg_modes=None, leak=HYBRID_LEAK,
     for k, i in enumerate(rest):
         gains[k], predicted[i] = _integrator_gain(data[:, [i]], loop, nv[i], lk, g_max, warm)
         say(f"mode {i}: integrator gain {gains[k]:.4g}")
+    # each LQG design's outliers are its column's of the record
+    designs = [dataclasses.replace(des, outliers=mask[:, [i]])
+               for i, des in zip(lqg_set, designs, strict=True)]
     for i, des in zip(lqg_set, designs, strict=True):
         predicted[i] = des.predicted_variance[0]
     blocks = [des.controller for des in designs]
@@ -206,7 +213,7 @@ def design_hybrid(pol, *, fs=None, delay=None, lqg_modes=None, leak=HYBRID_LEAK,
     for arr in (gains, nv, predicted):
         arr.setflags(write=False)
     return HybridDesign(controller, lqg_set, rest, tuple(designs), gains, lk, nv, predicted, rng,
-                        loop, time.perf_counter() - t_start)
+                        loop, time.perf_counter() - t_start, mask)
 
 
 def _design_one(task):
