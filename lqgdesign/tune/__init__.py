@@ -1,10 +1,11 @@
 """Automatic design: integrator gain, the search of order, horizon and fudge, ``design()``.
 
-``design(pol, fs=..., ...)`` identifies POL models of several orders (and subspace
-horizons) on the first part of the record, removes the measurement noise, builds the
-LQG controller for several fudge factors and scores each by replaying the held-out
-rest of the record through its closed loop; the best candidate is returned as a
-:class:`Design`.
+``design(pol, fs=..., ...)`` first repairs the record's glitches
+(:func:`lqgdesign.identify.find_outliers`, with one :class:`lqgdesign.OutlierWarning`),
+then identifies POL models of several orders (and subspace horizons) on the first part
+of the record, removes the measurement noise, builds the LQG controller for several
+fudge factors and scores each by replaying the held-out rest of the record through its
+closed loop; the best candidate is returned as a :class:`Design`.
 """
 
 from ._close import Close
