@@ -12,21 +12,32 @@ Commands:
 * ``study NAME``: a script of the source tree's ``studies/`` folder.
 
 Exit codes: 0 on success, 2 on bad arguments or input (one line naming the problem on
-stderr, no traceback), 1 on anything else (an interruption included). Files are written
-atomically: an interrupted command leaves no partial file.
+stderr, no traceback), 1 on anything else (an interruption included).
+
+Every argument and every output path is checked before the work starts (an output must
+end in its suffix, lie in a writable folder, not be a folder, and differ from every input
+and from the command's other outputs), and a command writes its files only once all of
+them are computed, together: a command that fails, or is interrupted, writes nothing.
+The toolbox's own warnings (:class:`lqgdesign.errors.LqgDesignWarning`) are printed one
+line each; the warnings of the libraries underneath are not shown.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib.util
 import os
 import shlex
+import stat
 import sys
+import tempfile
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
+from matplotlib.backend_bases import FigureCanvasBase
 from tqdm import tqdm
 
 from . import analysis, controllers, demo, report, scenarios, tune
@@ -34,10 +45,11 @@ from ._files import file_sha256
 from ._simulate import simulate, simulate_split
 from ._version import VERSION
 from .actuator import Actuator
-from .errors import LqgDesignError
+from .errors import LqgDesignError, LqgDesignWarning, UnstableError
 from .identify import noise_variance
 from .loop import Loop
 from .report import save_figure
+from .report._numbers import NOT_AVAILABLE_NOTE, not_available, ratio_text, rms_text
 from .scenarios import MICADO_MAGNITUDE
 from .telemetry import PLAIN_SUFFIXES, Telemetry, load_plain_telemetry
 
@@ -45,6 +57,15 @@ __all__ = ["main"]
 
 _PLAIN_HELP = ("a .npy or .csv array of measurements then commands (2 n_modes columns) needs "
                "--fs and --delay")
+
+
+#: a --noise-var above this multiple of the record's white-floor estimate
+#: (:func:`lqgdesign.identify.noise_variance`) is refused: the POL spectrum is the
+#: disturbance's plus the noise's flat ``2 noise_var / fs``, so it cannot lie below the
+#: noise alone. On white noise the estimate scatters with a log-sd of 0.10 at 1024 frames
+#: (the design's shortest record) and 0.15 at 256 (the estimator's shortest), 4000 records
+#: each: a true variance exceeds twice the estimate 4.4 sd out or more.
+_NOISE_VAR_CEILING = 2.0
 
 
 class _ArgumentError(Exception):
@@ -70,21 +91,42 @@ def main(argv=None) -> int:
         args = parser.parse_args(argv)
         args.argv = argv
     except _ArgumentError as exc:
-        print(f"lqgdesign: error: {exc}", file=sys.stderr)
+        _say(f"error: {exc}")
         return 2
     except SystemExit as exc:                    # --help, --version
         return int(exc.code or 0)
     try:
-        return args.run(args)
+        with _terminal_warnings():
+            return args.run(args)
     except LqgDesignError as exc:
-        print(f"lqgdesign: error: {exc}", file=sys.stderr)
+        _say(f"error: {exc}")
         return 2
     except KeyboardInterrupt:
-        print("lqgdesign: interrupted (no partial file was left)", file=sys.stderr)
+        _say("interrupted (no partial file was left)")
         return 1
     except Exception as exc:  # noqa: BLE001 - the contract: one line, exit code 1
-        print(f"lqgdesign: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        _say(f"internal error: {type(exc).__name__}: {exc}")
         return 1
+
+
+def _say(text) -> None:
+    """One line on stderr, whatever newlines or runs of spaces ``text`` holds."""
+    print("lqgdesign: " + " ".join(str(text).split()), file=sys.stderr)
+
+
+@contextlib.contextmanager
+def _terminal_warnings():
+    """The toolbox's own warnings (:class:`LqgDesignWarning`) printed one line each; those
+    of the libraries underneath (numpy, scipy, astropy) not shown: the commands check what
+    those would warn about and refuse or report it in their own words."""
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, LqgDesignWarning):
+            _say(f"warning: {message}")
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("default")
+        warnings.showwarning = show
+        yield
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -119,6 +161,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="skip the fine stages of the search")
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
                    help="processes designing the LQG modes at once (default: the CPUs)")
+    _noise_option(p)
     _plain_options(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
     p.set_defaults(run=_design)
@@ -128,6 +171,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--telemetry", help="telemetry to judge the controller against")
     p.add_argument("--og-range", help="LO:HI, the og interval of the sweep (default 0.3:3)")
     p.add_argument("--report", help="HTML report to write")
+    _noise_option(p)
     _plain_options(p)
     p.set_defaults(run=_analyze)
 
@@ -150,6 +194,12 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _noise_option(p):
+    p.add_argument("--noise-var", metavar="V[,V...]",
+                   help="measurement noise variance of the record's POL, one for every mode or "
+                        "one per mode (default: estimated from the record's white floor)")
+
+
 def _plain_options(p):
     p.add_argument("--fs", type=float, help="frame rate in Hz (plain .npy/.csv telemetry)")
     p.add_argument("--delay", type=int, help="loop delay in frames (plain .npy/.csv telemetry)")
@@ -163,120 +213,172 @@ def _demo(args) -> int:
     def progress(msg):
         print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", flush=True)
 
-    results = demo.run(magnitude=args.magnitude, duration=args.duration, seed=args.seed,
-                       full_search=args.full_search, progress=progress)
-    print(demo.results_table(results, args.magnitude))
-    save_figure(demo.results_figure(results), args.output, dpi=110)
+    if not (np.isfinite(args.duration) and args.duration > 0):
+        raise LqgDesignError(f"--duration must be finite and > 0, got {args.duration:g}")
+    with _Outputs([]) as out:
+        out.add(args.output, "--output", tuple(
+            "." + ext for ext in FigureCanvasBase.get_supported_filetypes()))
+        results = demo.run(magnitude=args.magnitude, duration=args.duration, seed=args.seed,
+                           full_search=args.full_search, progress=progress)
+        print(demo.results_table(results, args.magnitude))
+        out.stage(args.output, lambda p: save_figure(demo.results_figure(results), p, dpi=110))
+        out.commit()
     print(f"figure written to {args.output} ({time.perf_counter() - t0:.0f} s in all)")
     return 0
 
 
 def _design(args) -> int:
     t0 = time.perf_counter()
-    _check_output(args.output, (".fits", ".npz"), "-o/--output")
-    if args.report:
-        _check_output(args.report, (".html",), "--report")
-    tel = _read_telemetry(args.telemetry, args.fs, args.delay)
-    og_range = _og_range(args.og_range)
-    modes = list(range(tel.n_modes)) if args.modes is None else args.modes
-    steps = len(set(modes)) + (len(set(modes)) < tel.n_modes)
-    with _Progress(steps, quiet=args.quiet) as bar:
-        hyb = tune.design_hybrid(tel, lqg_modes=modes, method=args.method, og_range=og_range,
-                                 fine=not args.quick, progress=bar.message, jobs=args.jobs)
-    ctrl = hyb.controller
-    if args.split is not None:
-        ctrl = controllers.with_split(ctrl, controllers.split_filter(args.split, fs=tel.fs))
-    # the report first: a failure there leaves neither file
-    page = None if not args.report else report.controller_report(
-        ctrl, loop=hyb.loop, telemetry=tel, design=hyb, og_range=og_range,
-        source=_source(args.telemetry), command=_command(args.argv))
-    controllers.save(ctrl, args.output, design=hyb, telemetry=args.telemetry)
-    if page is not None:
-        report.save_report(page, args.report)
+    with _Outputs([(args.telemetry, "the telemetry")]) as out:
+        out.add(args.output, "-o/--output", controllers.CONTROLLER_SUFFIXES)
+        if args.report:
+            out.add(args.report, "--report", (".html",))
+        og_range = _og_range(args.og_range)
+        if args.jobs < 1:
+            raise LqgDesignError(f"--jobs must be an integer >= 1, got {args.jobs}")
+        if args.split is not None and not (np.isfinite(args.split) and args.split > 0):
+            raise LqgDesignError(f"--split must be a cut-off in Hz > 0, got {args.split:g}")
+        tel = _read_telemetry(args.telemetry, args.fs, args.delay)
+        modes = _modes(args.modes, tel.n_modes)
+        split = _split(args.split, tel.fs)
+        given = _given_noise_var(args.noise_var, tel)
+        steps = len(modes) + (len(modes) < tel.n_modes)
+        with _Progress(steps, quiet=args.quiet) as bar:
+            hyb = tune.design_hybrid(tel, lqg_modes=modes, method=args.method,
+                                     og_range=og_range, noise_var=given, fine=not args.quick,
+                                     progress=bar.message, jobs=args.jobs)
+        ctrl = hyb.controller if split is None else controllers.with_split(hyb.controller,
+                                                                           split)
+        noise_source = _NOISE_GIVEN if given is not None else _NOISE_ESTIMATED
+        page = None if not args.report else report.controller_report(
+            ctrl, loop=hyb.loop, telemetry=tel, design=hyb, og_range=og_range,
+            source=_source(args.telemetry), command=_command(args.argv),
+            noise_source=noise_source)
+        out.stage(args.output, lambda p: controllers.save(ctrl, p, design=hyb,
+                                                          telemetry=args.telemetry))
+        if page is not None:
+            out.stage(args.report, lambda p: report.save_report(page, p))
+        out.commit()
     if not args.quiet:
-        print(_design_summary(hyb, args, time.perf_counter() - t0))
+        print(_design_summary(hyb, args, noise_source, time.perf_counter() - t0))
     return 0
 
 
+#: where the noise variance came from, as the summary and the report say it
+_NOISE_GIVEN = "given with --noise-var"
+_NOISE_ESTIMATED = "estimated from the record's POL floor"
+
+
 def _analyze(args) -> int:
-    cf = controllers.load(args.controller)
-    loop = Loop(cf.fs, cf.delay)
-    og_range = _og_range(args.og_range) or report.REPORT_OG_RANGE
-    total = (analysis.split_correction(cf.controller, slow=Actuator.ideal(),
-                                       fast=Actuator.ideal()) if cf.split else cf.controller)
-    lines = [f"{args.controller}: {cf.n_modes} mode(s) at {cf.fs:g} Hz, delay {cf.delay}"
-             + (", split (slow, fast)" if cf.split else "")]
-    kinds = [cf.header.get(f"KIND{i + 1}", "?") for i in range(cf.n_modes)]
-    lines.append(f"{'mode':>4} {'kind':>10} {'og low':>7} {'og high':>7} {'PM deg':>7} "
-                 f"{'delay m.':>8}")
-    for i, mg in enumerate(analysis.margins(total, loop)):
-        lines.append(f"{i:4d} {kinds[i]:>10} {mg.gain_margin_lower:7.3g} "
-                     f"{mg.gain_margin_upper:7.3g} {mg.phase_margin_deg:7.1f} "
-                     f"{mg.delay_margin_frames:8.2f}")
-    tel, nv = None, None
+    inputs = [(args.controller, "the controller")]
     if args.telemetry:
-        tel = _read_telemetry(args.telemetry, args.fs, args.delay, plain=(cf.fs, cf.delay))
-        if tel.n_modes != cf.n_modes or abs(tel.fs - cf.fs) > 1e-9 * cf.fs \
-                or tel.delay != cf.delay:
-            raise LqgDesignError(
-                f"telemetry ({tel.n_modes} modes, {tel.fs:g} Hz, delay {tel.delay}) must match "
-                f"the controller ({cf.n_modes} modes, {cf.fs:g} Hz, delay {cf.delay})")
-        nv = _noise_var(tel, cf.header)
-        lines += _telemetry_lines(total, tel, loop, og_range, nv)
-    if args.report:
-        page = report.controller_report(cf.controller, loop=loop, telemetry=tel, noise_var=nv,
-                                        og_range=og_range,
-                                        source=_source(args.telemetry) if tel else None,
-                                        command=_command(args.argv),
-                                        title=f"lqgdesign analysis of {Path(args.controller).name}")
-        report.save_report(page, args.report)
-        lines.append(f"report written to {args.report}")
+        inputs.append((args.telemetry, "--telemetry"))
+    with _Outputs(inputs) as out:
+        if args.report:
+            out.add(args.report, "--report", (".html",))
+        og_range = _og_range(args.og_range) or report.REPORT_OG_RANGE
+        if args.noise_var is not None and not args.telemetry:
+            raise LqgDesignError("--noise-var needs --telemetry: it is the noise variance of "
+                                 "the record the controller is analysed on")
+        cf = controllers.load(args.controller)
+        loop = Loop(cf.fs, cf.delay)
+        tel, nv, source = None, None, None
+        if args.telemetry:
+            tel = _read_telemetry(args.telemetry, args.fs, args.delay, plain=(cf.fs, cf.delay))
+            if tel.n_modes != cf.n_modes or abs(tel.fs - cf.fs) > 1e-9 * cf.fs \
+                    or tel.delay != cf.delay:
+                raise LqgDesignError(
+                    f"telemetry ({tel.n_modes} modes, {tel.fs:g} Hz, delay {tel.delay}) must "
+                    f"match the controller ({cf.n_modes} modes, {cf.fs:g} Hz, delay "
+                    f"{cf.delay})")
+            # the noise of the record analysed: given, else estimated from it (the
+            # controller file's NOISEi are the noise of the record it was designed on)
+            nv = _given_noise_var(args.noise_var, tel)
+            source = _NOISE_GIVEN if nv is not None else _NOISE_ESTIMATED
+            if nv is None:
+                nv = _record_noise_var(tel)
+        total = (analysis.split_correction(cf.controller, slow=Actuator.ideal(),
+                                           fast=Actuator.ideal()) if cf.split
+                 else cf.controller)
+        lines = [f"{args.controller}: {cf.n_modes} mode(s) at {cf.fs:g} Hz, delay {cf.delay}"
+                 + (", split (slow, fast)" if cf.split else "")]
+        kinds = [cf.header.get(f"KIND{i + 1}", "?") for i in range(cf.n_modes)]
+        lines.append(f"{'mode':>4} {'kind':>10} {'og low':>7} {'og high':>7} {'PM deg':>7} "
+                     f"{'delay m.':>8}")
+        for i, mg in enumerate(analysis.margins(total, loop)):
+            lines.append(f"{i:4d} {kinds[i]:>10} {mg.gain_margin_lower:7.3g} "
+                         f"{mg.gain_margin_upper:7.3g} {mg.phase_margin_deg:7.1f} "
+                         f"{mg.delay_margin_frames:8.2f}")
+        if tel is not None:
+            lines += _telemetry_lines(total, tel, loop, og_range, nv, source)
+        else:
+            header_nv = [cf.header.get(f"NOISE{i + 1}") for i in range(cf.n_modes)]
+            if all(isinstance(x, float) for x in header_nv):
+                lines.append("noise variance the design assumed (the file's NOISEi; "
+                             "--telemetry analyses a record with its own): "
+                             + ", ".join(f"{x:.3g}" for x in header_nv))
+        if args.report:
+            page = report.controller_report(
+                cf.controller, loop=loop, telemetry=tel, noise_var=nv, og_range=og_range,
+                source=_source(args.telemetry) if tel else None, command=_command(args.argv),
+                title=f"lqgdesign analysis of {Path(args.controller).name}",
+                noise_source=source)
+            out.stage(args.report, lambda p: report.save_report(page, p))
+            out.commit()
+            lines.append(f"report written to {args.report}")
     print("\n".join(lines))
     return 0
 
 
 def _simulate(args) -> int:
-    _check_output(args.output, (".fits", ".npz"), "-o/--output")
-    if args.seed < 0:
-        raise LqgDesignError(f"--seed must be an integer >= 0, got {args.seed}")
-    kind, _, case = args.scenario.partition(":")
-    if kind != "micado" or case not in scenarios.MICADO_CASES:
-        raise LqgDesignError(f"--scenario must be micado:CASE with CASE one of "
-                             f"{', '.join(scenarios.MICADO_CASES)}, got {args.scenario!r}")
-    # one seed, two independent streams: the disturbance and the measurement noise
-    scenario_seed, noise_seed = (np.random.default_rng(s) for s in
-                                 np.random.SeedSequence(args.seed).spawn(2))
-    sc = scenarios.micado(case, magnitude=args.magnitude, duration=args.duration,
-                          seed=scenario_seed)
-    loop = Loop(sc.fs, sc.loop.delay, args.og)
-    if args.controller.startswith("integrator:"):
-        parts = args.controller.split(":")[1:]
-        try:
-            if len(parts) > 2:
-                raise ValueError
-            gain, leak = float(parts[0]), float(parts[1]) if len(parts) > 1 else 1.0
-        except (ValueError, IndexError):
-            raise LqgDesignError(f"controller {args.controller!r} must be a file or "
-                                 "integrator:GAIN[:LEAK]") from None
-        ctrl, split = controllers.integrator(gain, fs=sc.fs, leak=leak, n_modes=2), False
-    else:
-        cf = controllers.load(args.controller)
-        if cf.n_modes != 2 or abs(cf.fs - sc.fs) > 1e-9 * sc.fs or cf.delay != sc.loop.delay:
-            raise LqgDesignError(
-                f"the controller ({cf.n_modes} modes, {cf.fs:g} Hz, delay {cf.delay}) must "
-                f"match the scenario (tip and tilt, {sc.fs:g} Hz, delay {sc.loop.delay})")
-        ctrl, split = cf.controller, cf.split
-    if split:
-        run = simulate_split(ctrl, sc.d, loop, sc.noise_var, slow=Actuator.ideal(),
-                             fast=Actuator.ideal(), seed=noise_seed)
-        ctrl = analysis.split_correction(ctrl, slow=Actuator.ideal(), fast=Actuator.ideal())
-        commands = run.correction                  # ideal mirrors: u_slow + u_fast
-    else:
-        run = simulate(ctrl, sc.d, loop, sc.noise_var, seed=noise_seed)
-        commands = run.command
-    tel = Telemetry(run.measurement, commands, fs=sc.fs, delay=sc.loop.delay)
-    tel.save(args.output)
-    exact = analysis.residual_variance(ctrl, sc.total_psd(), loop, sc.noise_var)
+    spec = args.controller.startswith("integrator:")
+    with _Outputs([] if spec else [(args.controller, "the controller")]) as out:
+        out.add(args.output, "-o/--output", (".fits", ".npz"))
+        if args.seed < 0:
+            raise LqgDesignError(f"--seed must be an integer >= 0, got {args.seed}")
+        for name, value in (("--duration", args.duration), ("--og", args.og)):
+            if not (np.isfinite(value) and value > 0):
+                raise LqgDesignError(f"{name} must be finite and > 0, got {value:g}")
+        if not np.isfinite(args.magnitude):
+            raise LqgDesignError(f"--magnitude must be finite, got {args.magnitude:g}")
+        kind, _, case = args.scenario.partition(":")
+        if kind != "micado" or case not in scenarios.MICADO_CASES:
+            raise LqgDesignError(f"--scenario must be micado:CASE with CASE one of "
+                                 f"{', '.join(scenarios.MICADO_CASES)}, got {args.scenario!r}")
+        fs, delay = scenarios.MICADO_FS, scenarios.MICADO_DELAY
+        loop = Loop(fs, delay, args.og)
+        if spec:
+            gain, leak = _integrator_spec(args.controller)
+            ctrl, split = controllers.integrator(gain, fs=fs, leak=leak, n_modes=2), False
+        else:
+            cf = controllers.load(args.controller)
+            if cf.n_modes != 2 or abs(cf.fs - fs) > 1e-9 * fs or cf.delay != delay:
+                raise LqgDesignError(
+                    f"the controller ({cf.n_modes} modes, {cf.fs:g} Hz, delay {cf.delay}) must "
+                    f"match the scenario (tip and tilt, {fs:g} Hz, delay {delay})")
+            ctrl, split = cf.controller, cf.split
+        total = (analysis.split_correction(ctrl, slow=Actuator.ideal(), fast=Actuator.ideal())
+                 if split else ctrl)
+        # refuse an unstable loop before simulating it (its signals would overflow)
+        if not analysis.is_stable(total, loop):
+            raise UnstableError(_unstable(total, loop, args.controller,
+                                          gain_leak=(gain, leak) if spec else None))
+        # one seed, two independent streams: the disturbance and the measurement noise
+        scenario_seed, noise_seed = (np.random.default_rng(s) for s in
+                                     np.random.SeedSequence(args.seed).spawn(2))
+        sc = scenarios.micado(case, magnitude=args.magnitude, duration=args.duration,
+                              seed=scenario_seed)
+        if split:
+            run = simulate_split(ctrl, sc.d, loop, sc.noise_var, slow=Actuator.ideal(),
+                                 fast=Actuator.ideal(), seed=noise_seed)
+            commands = run.correction                  # ideal mirrors: u_slow + u_fast
+        else:
+            run = simulate(ctrl, sc.d, loop, sc.noise_var, seed=noise_seed)
+            commands = run.command
+        tel = Telemetry(run.measurement, commands, fs=sc.fs, delay=sc.loop.delay)
+        out.stage(args.output, tel.save)
+        out.commit()
+    exact = analysis.residual_variance(total, sc.total_psd(), loop, sc.noise_var)
     rms = np.sqrt(np.mean(run.residual[run.residual.shape[0] // 10:] ** 2, axis=0))
     print(f"{args.output}: {tel.n_steps} frames of micado:{case} at magnitude "
           f"{args.magnitude:g}, og {args.og:g}; residual rms tip {rms[0]:.3f}, tilt {rms[1]:.3f} "
@@ -289,6 +391,7 @@ def _study(args) -> int:
     names = sorted(p.stem for p in folder.glob("*.py") if not p.stem.endswith("_common"))
     if args.name not in names:
         raise LqgDesignError(f"study {args.name!r} is not one of {', '.join(names)}")
+    _output_folder(args.output, "--output")
     path = folder / f"{args.name}.py"
     sys.path.insert(0, str(folder))
     try:
@@ -311,7 +414,7 @@ class _Progress:
         if not quiet:
             self.bar = tqdm(total=total, desc="design", unit="step", file=sys.stderr,
                             bar_format="{desc}: {bar:24} {n_fmt}/{total_fmt} [{elapsed}]"
-                                       "{postfix}")
+                                       "{postfix}", leave=False)
 
     def __enter__(self):
         return self
@@ -358,12 +461,237 @@ def _og_range(text):
     return lo, hi
 
 
-def _check_output(path, suffixes, name):
-    if Path(path).suffix.lower() not in suffixes:
-        raise LqgDesignError(f"{name} {path!r} must end in {' or '.join(suffixes)}")
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        raise LqgDesignError(f"{name} {path!r}: folder {folder!r} does not exist")
+class _Outputs:
+    """The files a command writes: checked before any work, written together at its end.
+
+    :meth:`add` checks an output path (suffix, an existing writable folder, not a folder
+    itself, none of the command's inputs or other outputs); :meth:`stage` writes a file
+    into a temporary file beside its target; :meth:`commit` moves every staged file onto
+    its target, putting back what was there if a later move fails. Leaving the ``with``
+    block removes whatever was staged and not committed: a failing command writes nothing.
+    """
+
+    def __init__(self, inputs):
+        self.inputs = [(p, name) for p, name in inputs if p]
+        self.targets, self.staged = [], []
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        for tmp, _target in self.staged:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+        self.staged = []
+
+    def add(self, path, name, suffixes) -> None:
+        ends = " or ".join(suffixes) if len(suffixes) <= 2 else "one of " + ", ".join(suffixes)
+        if os.path.isdir(path):
+            raise LqgDesignError(f"{name} {path!r} is a folder: give a file name ending in "
+                                 f"{ends}")
+        if Path(path).suffix.lower() not in suffixes:
+            raise LqgDesignError(f"{name} {path!r} must end in {ends}")
+        if os.path.lexists(path) and not os.path.isfile(path):
+            raise LqgDesignError(f"{name} {path!r} exists and is not a regular file")
+        folder = os.path.dirname(os.path.abspath(path))
+        if not os.path.isdir(folder):
+            raise LqgDesignError(f"{name} {path!r}: folder {folder!r} does not exist")
+        _check_writable(folder, f"{name} {path!r}")
+        for other, other_name in self.inputs:
+            if _same_file(path, other):
+                raise LqgDesignError(f"{name} {path!r} is {other_name} ({other!r}): writing it "
+                                     "would destroy the input; choose another file name")
+        for other, other_name in self.targets:
+            if _same_file(path, other):
+                raise LqgDesignError(f"{name} {path!r} is also {other_name} ({other!r}): "
+                                     "give each output its own file")
+        self.targets.append((path, name))
+
+    def stage(self, path, write) -> None:
+        """``write(tmp)`` into a temporary file of the same suffix beside ``path``."""
+        folder, base = os.path.split(os.path.abspath(path))
+        try:
+            fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{base}.",
+                                       suffix=".part" + Path(path).suffix)
+        except OSError as exc:
+            raise LqgDesignError(f"cannot write path {path!r}: {exc.strerror}") from None
+        os.close(fd)
+        self.staged.append((tmp, path))
+        write(tmp)
+        try:                      # the mode a plain open() gives, or the replaced file's
+            mode = stat.S_IMODE(os.stat(path).st_mode)
+        except OSError:
+            mode = 0o644
+        with contextlib.suppress(OSError):
+            os.chmod(tmp, mode)
+
+    def commit(self) -> None:
+        """Move every staged file onto its target, all or none."""
+        moved = []                                          # (target, backup or None)
+        try:
+            for tmp, target in self.staged:
+                backup = None
+                if os.path.lexists(target):
+                    fd, backup = tempfile.mkstemp(
+                        dir=os.path.dirname(os.path.abspath(target)),
+                        prefix=f".{os.path.basename(target)}.", suffix=".old")
+                    os.close(fd)
+                    try:
+                        os.replace(target, backup)
+                    except BaseException:
+                        with contextlib.suppress(OSError):
+                            os.unlink(backup)
+                        raise
+                moved.append((target, backup))
+                os.replace(tmp, target)
+        except BaseException as exc:
+            for target, backup in reversed(moved):
+                with contextlib.suppress(OSError):
+                    if backup is not None:
+                        os.replace(backup, target)
+                    else:
+                        os.unlink(target)
+            if isinstance(exc, OSError):
+                raise LqgDesignError(f"cannot write path {target!r}: {exc.strerror}") from None
+            raise
+        for _target, backup in moved:
+            if backup is not None:
+                with contextlib.suppress(OSError):
+                    os.unlink(backup)
+        self.staged = []
+
+
+def _check_writable(folder, what) -> None:
+    """A file can be created in ``folder`` (tried: permissions alone say nothing for root,
+    nor for a read-only file system)."""
+    try:
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".lqgdesign-probe.")
+    except OSError as exc:
+        raise LqgDesignError(f"{what}: cannot write in folder {folder!r} ({exc.strerror})") \
+            from None
+    os.close(fd)
+    os.unlink(probe)
+
+
+def _same_file(a, b) -> bool:
+    """``a`` and ``b`` name one file: the same resolved path, or the same inode (a link)."""
+    if os.path.realpath(a) == os.path.realpath(b):
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def _output_folder(path, name) -> None:
+    """A folder a study writes into: an existing writable folder, or one to be created
+    under an existing writable folder."""
+    if os.path.exists(path) and not os.path.isdir(path):
+        raise LqgDesignError(f"{name} {path!r} is a file: the study writes its files into a "
+                             "folder (created if missing); give a folder")
+    parent = os.path.abspath(path)
+    while not os.path.exists(parent):
+        parent = os.path.dirname(parent)
+    if not os.path.isdir(parent):
+        raise LqgDesignError(f"{name} {path!r}: {parent!r} is a file, not a folder")
+    _check_writable(parent, f"{name} {path!r}")
+
+
+def _modes(modes, m) -> list:
+    """The --modes columns, checked against the record's modes."""
+    if modes is None:
+        return list(range(m))
+    if len(set(modes)) != len(modes) or any(not 0 <= i < m for i in modes):
+        raise LqgDesignError(f"--modes must be distinct columns in [0, {m - 1}] (the record has "
+                             f"{m} mode(s)), got {' '.join(map(str, modes))}")
+    return sorted(modes)
+
+
+def _split(cutoff, fs):
+    """The split filter of --split, refused in the option's name."""
+    if cutoff is None:
+        return None
+    if not cutoff < fs / 2:
+        raise LqgDesignError(f"--split must be a cut-off in Hz in (0, fs/2) = (0, {fs / 2:g}) "
+                             f"for this record, got {cutoff:g}")
+    try:
+        return controllers.split_filter(cutoff, fs=fs)
+    except LqgDesignError as exc:
+        raise LqgDesignError(f"--split {cutoff:g} Hz is refused: {exc}") from None
+
+
+def _record_noise_var(tel) -> np.ndarray:
+    """The white-floor estimate of the noise variance of the record's POL, per mode."""
+    pol = tel.pol().reshape(tel.n_steps - tel.delay, tel.n_modes)
+    return np.asarray(noise_variance(pol - pol.mean(axis=0), fs=tel.fs),
+                      dtype=float).reshape(tel.n_modes)
+
+
+def _given_noise_var(text, tel):
+    """The --noise-var values, one per mode (None when not given), refused when the record
+    cannot hold them (above :data:`_NOISE_VAR_CEILING` times its white floor)."""
+    if text is None:
+        return None
+    m = tel.n_modes
+    try:
+        values = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise LqgDesignError(f"--noise-var must be V or V,V,... (numbers), got {text!r}") \
+            from None
+    if len(values) not in (1, m):
+        raise LqgDesignError(f"--noise-var must give one variance for every mode or one per "
+                             f"mode ({m}), got {len(values)}: {text!r}")
+    nv = np.array(values * m if len(values) == 1 else values)
+    if not np.all(np.isfinite(nv) & (nv > 0)):
+        raise LqgDesignError(f"--noise-var must be finite and > 0, got {text!r}")
+    floor = _record_noise_var(tel)
+    over = np.flatnonzero(nv > _NOISE_VAR_CEILING * floor)
+    if over.size:
+        i = int(over[0])
+        raise LqgDesignError(
+            f"--noise-var {nv[i]:g} is more than mode {i} of the record can hold: its POL's "
+            f"white floor is {floor[i]:.3g} (the noise alone cannot exceed the POL; at most "
+            f"{_NOISE_VAR_CEILING:g} x the floor is accepted)")
+    return nv
+
+
+def _integrator_spec(text):
+    """(gain, leak) of ``integrator:GAIN[:LEAK]``."""
+    parts = text.split(":")[1:]
+    what = f"controller {text!r} must be a file or integrator:GAIN[:LEAK]"
+    try:
+        if len(parts) > 2:
+            raise ValueError
+        gain, leak = float(parts[0]), float(parts[1]) if len(parts) > 1 else 1.0
+    except (ValueError, IndexError):
+        raise LqgDesignError(what) from None
+    if not (np.isfinite(gain) and gain > 0 and np.isfinite(leak) and 0 < leak <= 1):
+        raise LqgDesignError(f"{what} with GAIN > 0 and LEAK in (0, 1]")
+    return gain, leak
+
+
+def _unstable(total, loop, name, *, gain_leak=None) -> str:
+    """Why the loop of ``simulate`` is unstable, with the range that would be stable."""
+    nominal = Loop(loop.fs, loop.delay)
+    at = f"og {loop.og:g}, delay {loop.delay}"
+    if gain_leak is not None:
+        # the open loop og g z^-delay C_1(z) scales with og g: the stable products og g
+        # are g_ref times the og margins of a small reference gain (stable at any delay)
+        gain, leak = gain_leak
+        g_ref = 1e-3
+        mg = analysis.margins(controllers.integrator(g_ref, fs=loop.fs, leak=leak), nominal)[0]
+        lo, hi = g_ref * mg.gain_margin_lower / loop.og, g_ref * mg.gain_margin_upper / loop.og
+        return (f"the loop is unstable at gain {gain:g} ({at}, leak {leak:g}): "
+                f"integrator:GAIN is stable for GAIN in ({lo:.4g}, {hi:.4g}) at --og {loop.og:g}")
+    text = f"the loop of controller {name!r} is unstable at {at}"
+    margins = analysis.margins(total, nominal)      # the og factors of instability at og 1
+    if not analysis.is_stable(total, nominal):
+        return text + " (and at og 1: the controller does not stabilise its loop)"
+    if margins:
+        lo = max(mg.gain_margin_lower for mg in margins)
+        hi = min(mg.gain_margin_upper for mg in margins)
+        text += f": it is stable for --og in ({lo:.3g}, {hi:.3g})"
+    return text
 
 
 def _source(path) -> str:
@@ -382,7 +710,7 @@ def _studies_folder() -> Path:
     return folder
 
 
-def _design_summary(hyb, args, seconds) -> str:
+def _design_summary(hyb, args, noise_source, seconds) -> str:
     lines = [f"{args.telemetry} -> {args.output}"
              + (f" (+ report {args.report})" if args.report else "")
              + f", {hyb.loop.fs:g} Hz, delay {hyb.loop.delay}, {seconds:.1f} s"]
@@ -400,38 +728,35 @@ def _design_summary(hyb, args, seconds) -> str:
         lines.append(f"split at {args.split:g} Hz: outputs u_slow, u_fast per mode")
     if hyb.og_range is not None:
         lines.append(f"robust over og in {hyb.og_range}")
+    lines.append(f"noise variance {noise_source}")
     return "\n".join(lines)
 
 
-def _noise_var(tel, header):
-    """The noise variance the controller file records (its design's), else estimated."""
-    m = tel.n_modes
-    nv = np.array([header.get(f"NOISE{i + 1}", np.nan) for i in range(m)], dtype=float)
-    if np.all(np.isfinite(nv) & (nv > 0)):
-        return nv
-    pol = tel.pol()
-    return np.asarray(noise_variance(pol - pol.mean(axis=0), fs=tel.fs), dtype=float).reshape(m)
-
-
-def _telemetry_lines(total, tel, loop, og_range, nv):
-    pol = tel.pol()
+def _telemetry_lines(total, tel, loop, og_range, nv, source):
+    """The analysis against a record: replayed residual, bound and their ratio per mode,
+    the OG sweep; a figure that cannot be computed is replaced by the reason."""
+    pol = tel.pol().reshape(tel.n_steps - tel.delay, tel.n_modes)
     pol = pol - pol.mean(axis=0)
-    m = tel.n_modes
     psd_d = tel.disturbance_psd(nv)
     replay = analysis.replay_variance(total, pol, loop, nv)
     bound = analysis.minimum_variance(psd_d, loop, nv)
     ogs = np.geomspace(*og_range, 7)
     sweep = analysis.og_sweep(total, psd_d, loop, nv, ogs)
     lines = [f"against {tel.n_steps} frames of telemetry (noise variance "
-             + ", ".join(f"{x:.3g}" for x in nv) + "):",
+             + ", ".join(f"{x:.3g}" for x in nv) + f", {source}):",
              f"{'mode':>4} {'replayed rms':>12} {'bound rms':>9} {'ratio':>6}"]
-    for i in range(m):
-        lines.append(f"{i:4d} {np.sqrt(replay[i]):12.4g} {np.sqrt(bound[i]):9.4g} "
-                     f"{replay[i] / bound[i]:6.3f}")
+    texts = []
+    for i in range(tel.n_modes):
+        row = rms_text(replay[i]), rms_text(bound[i]), ratio_text(replay[i], bound[i])
+        texts += row
+        lines.append(f"{i:4d} {row[0]:>12} {row[1]:>9} {row[2]:>6}")
     lines.append("og sweep (residual variance / og-aware bound, mean of the modes):")
-    lines.append("  " + "  ".join(f"og {g:.3g}: " + (f"{np.mean(r):.3f}" if s else "unstable")
-                                  for g, r, s in zip(ogs, sweep.ratio, sweep.stable,
-                                                     strict=True)))
+    cells = [ratio_text(np.mean(r), 1.0) if s else "unstable"
+             for r, s in zip(sweep.ratio, sweep.stable, strict=True)]
+    texts += cells
+    lines.append("  " + "  ".join(f"og {g:.3g}: {c}" for g, c in zip(ogs, cells, strict=True)))
+    if not_available(*texts):
+        lines.append(NOT_AVAILABLE_NOTE)
     return lines
 
 

@@ -106,7 +106,7 @@ def test_split_design_and_plain_array_input(files, tmp_path, capsys):
     (["design", "{bad}", "-o", "c.txt"], "must end in"),
     (["design", "{tel}", "-o", "c.fits", "--og-range", "3:1"], "og-range"),
     (["design", "{tel}", "-o", "c.fits", "--og-range", "a:b"], "og-range"),
-    (["design", "{tel}", "-o", "c.fits", "--modes", "5", "--quiet"], "lqg_modes"),
+    (["design", "{tel}", "-o", "c.fits", "--modes", "5", "--quiet"], "--modes"),
     (["design", "{bad}", "-o", "c.fits"], "not a readable FITS"),
     (["design", "{tel}", "-o", "nowhere/c.fits"], "does not exist"),
     (["analyze", "{bad}"], "not a readable FITS"),

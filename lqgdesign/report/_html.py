@@ -52,6 +52,7 @@ from ..identify import noise_variance
 from ..loop import Loop, require_loop
 from ..telemetry import Telemetry
 from ..tune import best_integrator_gain
+from ._numbers import NOT_AVAILABLE_NOTE, not_available, ratio_text, rms_text
 
 __all__ = ["REPORT_MODES", "REPORT_OG_RANGE", "controller_report", "save_report"]
 
@@ -78,7 +79,8 @@ class _Section:
 
 def controller_report(controller, *, loop: Loop, telemetry: Telemetry | None = None,
                       design=None, noise_var=None, og_range=None, source=None,
-                      title: str | None = None, command: str | None = None) -> str:
+                      title: str | None = None, command: str | None = None,
+                      noise_source: str | None = None) -> str:
     """The HTML report of ``controller`` (see the module docstring), as a string.
 
     Parameters
@@ -106,6 +108,16 @@ def controller_report(controller, *, loop: Loop, telemetry: Telemetry | None = N
         Page title.
     command : str, optional
         The command line that made the report.
+    noise_source : str, optional
+        Where the noise variance came from, as the provenance section says it (default:
+        "given", "the design's" or "estimated", after the rule above).
+
+    Notes
+    -----
+    Works for any number of modes (1-D telemetry included); the per-mode figures draw the
+    first :data:`REPORT_MODES`. A figure of the tables that cannot be computed (a
+    replayed variance that is not > 0 once the noise share is removed, an unstable loop)
+    is shown as ``n/a`` or ``unstable`` with the reason, never as NaN or a negative number.
     """
     require_loop(loop)
     A, B, C, D = controller_matrices(controller, fs=loop.fs, split=True)
@@ -137,7 +149,7 @@ def controller_report(controller, *, loop: Loop, telemetry: Telemetry | None = N
                 f"telemetry ({telemetry.n_modes} modes at {telemetry.fs:g} Hz, delay "
                 f"{telemetry.delay}) must match the controller ({m} modes at {loop.fs:g} Hz, "
                 f"delay {loop.delay})")
-        pol = telemetry.pol()
+        pol = telemetry.pol().reshape(-1, m)            # (n, 1) for a one-mode record
         pol = pol - pol.mean(axis=0)
         if noise_var is not None:
             nv = v.per_mode("noise_var", noise_var, m)
@@ -149,9 +161,9 @@ def controller_report(controller, *, loop: Loop, telemetry: Telemetry | None = N
         psd_d = telemetry.disturbance_psd(nv)
         prov += [("record", f"{telemetry.n_steps} frames ({telemetry.n_steps / loop.fs:.1f} s), "
                             f"units {telemetry.units}"),
-                 ("noise variance", ", ".join(f"{x:.4g}" for x in nv)
-                  + (" (given)" if noise_var is not None else " (the design's)"
-                     if design is not None else " (estimated)"))]
+                 ("noise variance", ", ".join(f"{x:.4g}" for x in nv) + " ("
+                  + (noise_source or ("given" if noise_var is not None else "the design's"
+                                      if design is not None else "estimated")) + ")")]
         warnings += _floor_warnings(psd_pol, nv, loop.fs)
     sections.append(_Section("Inputs and provenance", "inputs", tables=[_table(
         ["item", "value"], prov)]))
@@ -242,15 +254,22 @@ def controller_report(controller, *, loop: Loop, telemetry: Telemetry | None = N
         exact = residual_variance(total, psd_d, loop, nv)
         bound = minimum_variance(psd_d, loop, nv)
         integ_var = residual_variance(integ, psd_d, loop, nv)
-        rows = []
+        rows, texts = [], []
         for i in range(m):
-            ratios = replay[i] / bound[i], exact[i] / bound[i]
-            rows.append([i, f"{np.sqrt(replay[i]):.4g}", f"{np.sqrt(exact[i]):.4g}",
-                         f"{np.sqrt(bound[i]):.4g}", f"{ratios[0]:.3f}", f"{ratios[1]:.3f}",
-                         f"{np.sqrt(integ_var[i]):.4g}"])
-            if min(ratios) > BOUND_WARNING:
+            row = [rms_text(replay[i]), rms_text(exact[i]), rms_text(bound[i]),
+                   ratio_text(replay[i], bound[i]), ratio_text(exact[i], bound[i]),
+                   rms_text(integ_var[i])]
+            rows.append([i, *row])
+            texts += row
+            ratios = [a / bound[i] for a in (replay[i], exact[i])
+                      if np.isfinite(a) and a > 0 and np.isfinite(bound[i]) and bound[i] > 0]
+            if ratios and min(ratios) > BOUND_WARNING:
                 warnings.append(f"mode {i}: the residual variance is {min(ratios):.2f} x the "
                                 "minimum-variance bound")
+            if not (np.isfinite(replay[i]) and replay[i] > 0):
+                warnings.append(f"mode {i}: the replayed variance is not > 0 once the noise "
+                                "share is removed: the noise variance used is larger than "
+                                "the record's")
         sections.append(_Section(
             "Residual against the bound", "bound",
             "Rms residual per mode: replayed on the telemetry (no resolution limit), and on its "
@@ -260,7 +279,8 @@ def controller_report(controller, *, loop: Loop, telemetry: Telemetry | None = N
             "an overestimated noise biases the replayed figure.",
             tables=[_table(["mode", "replayed rms", "PSD rms", "bound rms",
                             "replayed var / bound", "PSD var / bound", "best integrator rms"],
-                           rows)]))
+                           rows)]
+            + ([_table(["note"], [[NOT_AVAILABLE_NOTE]])] if not_available(*texts) else [])))
     sections.append(_Section("Warnings", "warnings"))
     env = jinja2.Environment(loader=jinja2.PackageLoader("lqgdesign.report", "templates"),
                              autoescape=jinja2.select_autoescape(["html", "j2"]))
