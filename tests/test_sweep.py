@@ -1,23 +1,29 @@
-"""Sweeps: reproducible per point on every scheduler, resumable output, clear errors."""
+"""Sweeps: reproducible per point on every scheduler, resumable output that carries the
+sweep's identity, clear errors."""
 
-import sys
+import json
+import time
 
-import cloudpickle
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 
 import lqgdesign as lq
 
-# the workers of a local cluster cannot import this test module: ship its functions by value
-cloudpickle.register_pickle_by_value(sys.modules[__name__])
+# this module is not installed: sweep ships its functions to the local cluster's workers by
+# value (tests/test_cluster.py does the same on workers started in another folder)
 
 CALLS = []
+STOP = []                 # a (gain, freq) at which _point interrupts its sweep, as Ctrl-C
 
 
 def _point(gain, freq, rng):
     """A small design-like computation with a random part: an integrator's exact residual on
     a vibration of random amplitude, plus a random draw."""
+    if STOP and (gain, freq) == STOP[0]:
+        raise KeyboardInterrupt
     CALLS.append((gain, freq))
     loop = lq.Loop(500.0)
     model = lq.DisturbanceModel.vibration(freq, 0.05, rng.uniform(1.0, 3.0), fs=500.0)
@@ -49,29 +55,181 @@ def test_identical_on_every_scheduler_and_worker_count():
     pd.testing.assert_frame_equal(serial, two, check_exact=True)
 
 
+def _read(path):
+    return pd.read_csv(path) if str(path).endswith(".csv") else pd.read_parquet(path)
+
+
+def _identity(path):
+    """The identity an output carries: its CSV sidecar, or its Parquet file metadata."""
+    if str(path).endswith(".csv"):
+        return json.loads((path.parent / (path.name + ".json")).read_text())
+    return json.loads(pq.read_schema(path).metadata[b"lqgdesign.sweep"])
+
+
 @pytest.mark.parametrize("suffix", [".csv", ".parquet"])
 def test_output_is_written_and_resumed(tmp_path, suffix):
     path = tmp_path / f"sweep{suffix}"
     full = lq.sweep(_point, GRID, scheduler="serial", seed=2, output=path, progress=False)
-    read = pd.read_csv(path) if suffix == ".csv" else pd.read_parquet(path)
+    read = _read(path)
     assert (read.pop("seed") == 2).all()
     pd.testing.assert_frame_equal(read, full, check_exact=True)
-    # drop two points from the file, as an interrupted sweep would leave it
-    partial = full.drop(index=[1, 4])
-    partial.insert(1, "seed", 2)
-    if suffix == ".csv":
-        partial.to_csv(path, index=False)
-    else:
-        partial.to_parquet(path, index=False)
+    assert _identity(path) == {"sweep": 1, "function": "_point", "grid": GRID, "seed": 2}
+    # an interrupted sweep leaves the points done so far; started again, it runs the others
+    path.unlink()
+    STOP.append((0.4, 20.0))                           # point 3
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            lq.sweep(_point, GRID, scheduler="serial", seed=2, output=path, progress=False)
+    finally:
+        STOP.clear()
+    assert _read(path)["point"].tolist() == [0, 1, 2]
     CALLS.clear()
     again = lq.sweep(_point, GRID, scheduler="serial", seed=2, output=path, progress=False)
-    assert CALLS == [(0.2, 20.0), (0.6, 5.0)]          # only the missing points ran
+    assert CALLS == [(0.4, 20.0), (0.6, 5.0), (0.6, 20.0)]          # only the missing points
     pd.testing.assert_frame_equal(again, full, check_exact=True)
-    with pytest.raises(lq.LqgDesignError, match="other parameters"):
-        lq.sweep(_point, {"gain": [0.3], "freq": [5.0]}, scheduler="serial", output=path,
-                 seed=2, progress=False)
-    with pytest.raises(lq.LqgDesignError, match="seed 2"):
-        lq.sweep(_point, GRID, scheduler="serial", output=path, seed=3, progress=False)
+    CALLS.clear()
+    lq.sweep(_point, GRID, scheduler="serial", seed=2, output=path, progress=False)
+    assert CALLS == []                                                # nothing left to run
+
+
+def _other(gain, freq, rng):
+    return 0.0
+
+
+def _ok(a, b, rng):
+    return float(a * b)
+
+
+def _other_ab(a, rng):
+    return float(a)
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".parquet"])
+def test_another_sweeps_output_is_refused_naming_the_difference(tmp_path, suffix):
+    # the issue's call: another function on the same output returned the first one's rows
+    first = tmp_path / f"s1{suffix}"
+    lq.sweep(_ok, {"a": [1, 2], "b": [0.5]}, scheduler="serial", output=first, progress=False)
+    with pytest.raises(lq.LqgDesignError, match=r"function '_ok' there, '_other_ab' here"):
+        lq.sweep(_other_ab, {"a": [1, 2]}, scheduler="serial", output=first, progress=False)
+    path = tmp_path / f"sweep{suffix}"
+    lq.sweep(_point, GRID, scheduler="serial", seed=2, output=path, progress=False)
+    before = path.read_bytes()
+    cases = [
+        ((_other, GRID, 2), "function '_point' there, '_other' here"),
+        ((_point, GRID, 3), "seed 2 there, 3 here"),
+        ((_point, {"gain": [0.2, 0.4, 0.6]}, 2), r"grid keys \['gain', 'freq'\] there, "
+                                                 r"\['gain'\] here"),
+        ((_point, {"gain": [0.2, 0.4, 0.6, 0.8], "freq": [5.0, 20.0]}, 2),
+         r"grid\['gain'\] \[0.2, 0.4, 0.6\] there, \[0.2, 0.4, 0.6, 0.8\] here"),
+        # the same values in another type are another sweep (func may tell 5 from 5.0)
+        ((_point, {"gain": [0.2, 0.4, 0.6], "freq": [5, 20]}, 2),
+         r"grid\['freq'\] \[5.0, 20.0\] there, \[5, 20\] here"),
+        ((_point, [{"gain": 0.2, "freq": 5.0}], 2), "grid given as a mapping of values there"),
+    ]
+    for (func, grid, seed), match in cases:
+        with pytest.raises(lq.LqgDesignError, match=match):
+            lq.sweep(func, grid, scheduler="serial", seed=seed, output=path, progress=False)
+    assert path.read_bytes() == before                  # a refusal writes nothing
+    assert _identity(path)["function"] == "_point"
+
+
+def test_a_list_of_points_is_resumed_by_its_points(tmp_path):
+    path = tmp_path / "points.csv"
+    grid = [{"gain": 0.2, "freq": 5.0}, {"gain": 0.3, "freq": 7.0}]
+    first = lq.sweep(_point, grid, scheduler="serial", output=path, progress=False)
+    CALLS.clear()
+    again = lq.sweep(_point, grid, scheduler="serial", output=path, progress=False)
+    assert CALLS == []
+    pd.testing.assert_frame_equal(first, again, check_exact=True)
+    with pytest.raises(lq.LqgDesignError, match="2 grid points there, 1 here"):
+        lq.sweep(_point, grid[:1], scheduler="serial", output=path, progress=False)
+    with pytest.raises(lq.LqgDesignError, match=r"grid point 1 \{'gain': 0.3, 'freq': 7.0\} "
+                                                r"there, \{'gain': 0.3, 'freq': 8.0\} here"):
+        lq.sweep(_point, [grid[0], {"gain": 0.3, "freq": 8.0}], scheduler="serial",
+                 output=path, progress=False)
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".parquet"])
+def test_an_output_without_identity_is_refused_naming_it(tmp_path, suffix):
+    path = tmp_path / f"sweep{suffix}"
+    table = lq.sweep(_point, GRID, scheduler="serial", output=path, progress=False)
+    if suffix == ".csv":
+        (tmp_path / "sweep.csv.json").unlink()
+        match = r"sweep.csv' has no sweep identity \(no '.*sweep.csv.json' beside it\)"
+    else:
+        table.insert(1, "seed", 0)
+        table.to_parquet(path, index=False)              # the same rows, without metadata
+        match = r"sweep.parquet' has no sweep identity \(no 'lqgdesign.sweep' in its metadata"
+    before = path.read_bytes()
+    with pytest.raises(lq.LqgDesignError, match=match):
+        lq.sweep(_point, GRID, scheduler="serial", output=path, progress=False)
+    assert path.read_bytes() == before
+
+
+def test_the_sidecar_is_consistent_with_its_csv(tmp_path):
+    path = tmp_path / "out.csv"
+    side = tmp_path / "out.csv.json"
+    # no point succeeds: neither file is written
+    with pytest.raises(lq.SweepError):
+        lq.sweep(_fails_at_gain_04, {"gain": [0.4], "freq": [5.0]}, scheduler="serial",
+                 output=path, progress=False)
+    assert not path.exists() and not side.exists()
+    # a stale sidecar without its CSV is replaced by the new sweep's before its first row
+    side.write_text(json.dumps({"sweep": 1, "function": "gone", "grid": {"x": [1]},
+                                "seed": 9}))
+    lq.sweep(_point, GRID, scheduler="serial", seed=4, output=path, progress=False)
+    assert _identity(path) == {"sweep": 1, "function": "_point", "grid": GRID, "seed": 4}
+    # written once: resuming leaves it as it is
+    stamp = side.stat().st_mtime_ns
+    lq.sweep(_point, GRID, scheduler="serial", seed=4, output=path, progress=False)
+    assert side.stat().st_mtime_ns == stamp
+    # an unreadable sidecar is refused, naming it
+    side.write_text("{not json")
+    with pytest.raises(lq.LqgDesignError, match=r"its identity '.*out.csv.json' cannot be read"):
+        lq.sweep(_point, GRID, scheduler="serial", seed=4, output=path, progress=False)
+
+
+@pytest.mark.parametrize("edit, match", [
+    # (line of the CSV, column, new text), what the refusal says
+    ((3, "point", "0"), r"holds point 0 twice \(line 2 and line 3\)"),
+    ((2, "point", "0.7"), r"line 2: point must be a whole number >= 0, got '0.7'"),
+    ((4, "point", ""), r"line 4: point must be a whole number >= 0, got ''"),
+    ((3, "point", "-1"), r"line 3: point must be a whole number >= 0, got '-1'"),
+    ((2, "point", "6"), r"line 2: point 6 is beyond this grid's 6 points \(0 to 5\)"),
+    ((2, "seed", "zz"), r"line 2: seed must be a whole number >= 0, got 'zz'"),
+    ((5, "seed", ""), r"line 5: seed must be a whole number >= 0, got ''"),
+    ((3, "seed", "7"), r"line 3: seed 7, not the seed 0 of its identity"),
+    ((2, "gain", "0.25"), r"line 2: point 0 has other parameters than this grid's"),
+])
+def test_an_edited_csv_is_refused(tmp_path, edit, match):
+    path = tmp_path / "sweep.csv"
+    lq.sweep(_point, GRID, scheduler="serial", output=path, progress=False)
+    lines = path.read_text().splitlines()
+    header = lines[0].split(",")
+    line, column, text = edit
+    cells = lines[line - 1].split(",")
+    cells[header.index(column)] = text
+    lines[line - 1] = ",".join(cells)
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(lq.LqgDesignError, match=match) as info:
+        lq.sweep(_point, GRID, scheduler="serial", output=path, progress=False)
+    assert type(info.value) is lq.LqgDesignError
+
+
+def test_an_edited_parquet_is_refused(tmp_path):
+    path = tmp_path / "sweep.parquet"
+    lq.sweep(_point, GRID, scheduler="serial", output=path, progress=False)
+    table = pq.read_table(path)
+    frame = table.to_pandas()
+    for column, values, match in [
+        ("point", [0, 0, 2, 3, 4, 5], r"holds point 0 twice \(row 0 and row 1\)"),
+        ("point", [0.0, 0.7, 2.0, 3.0, 4.0, 5.0], r"row 0: point must be a whole number"),
+    ]:
+        edited = frame.assign(**{column: values})
+        out = pa.Table.from_pandas(edited, preserve_index=False)
+        pq.write_table(out.replace_schema_metadata(table.schema.metadata), path)
+        with pytest.raises(lq.LqgDesignError, match=match):
+            lq.sweep(_point, GRID, scheduler="serial", output=path, progress=False)
 
 
 def _label(name, rng):
@@ -147,8 +305,16 @@ def test_bad_options(tmp_path):
         lq.sweep(_point, GRID, scheduler="serial", output=tmp_path / "x.json", progress=False)
     bad = tmp_path / "bad.csv"
     bad.write_text("a,b\n1,2\n")
-    with pytest.raises(lq.LqgDesignError, match="not a sweep"):
+    with pytest.raises(lq.LqgDesignError, match="bad.csv' has no sweep identity"):
         lq.sweep(_point, GRID, scheduler="serial", output=bad, progress=False)
+    with pytest.raises(lq.LqgDesignError, match="output must be a str or os.PathLike"):
+        lq.sweep(_point, GRID, scheduler="serial", output=42, progress=False)
+    with pytest.raises(lq.LqgDesignError, match="folder .* does not exist"):
+        lq.sweep(_point, GRID, scheduler="serial", output=tmp_path / "no" / "x.csv",
+                 progress=False)
+    (tmp_path / "d.csv").mkdir()
+    with pytest.raises(lq.LqgDesignError, match="is a folder"):
+        lq.sweep(_point, GRID, scheduler="serial", output=tmp_path / "d.csv", progress=False)
     with pytest.raises(lq.LqgDesignError, match="seed"):
         lq.sweep(_point, GRID, scheduler="serial", seed=-1, progress=False)
     with pytest.raises(lq.LqgDesignError, match="n_workers"):
@@ -157,3 +323,23 @@ def test_bad_options(tmp_path):
         lq.sweep(_point, GRID, scheduler="serial", n_workers=2, progress=False)
     with pytest.raises(lq.LqgDesignError, match="func"):
         lq.sweep(42, GRID, scheduler="serial", progress=False)
+
+
+@pytest.mark.parametrize("address", ["tcp://", "tcp://127.0.0.1", "tcp://:8786",
+                                     "tcp://127.0.0.1:0", "tcp://127.0.0.1:99999",
+                                     "tcp://127.0.0.1:abc", "tcp://127.0.0.1:8786/x"])
+def test_malformed_scheduler_addresses_are_refused_at_once(address):
+    with pytest.raises(lq.LqgDesignError, match=r"scheduler must be .* 'tcp://host:port' "
+                                                r"address \(a host and a port 1 to 65535\)"):
+        lq.sweep(_point, GRID, scheduler=address, progress=False)
+
+
+def test_a_silent_scheduler_is_refused_within_the_connect_timeout():
+    # nothing listens on port 1 (a privileged port no test starts); distributed alone
+    # retries for 30 s and raises OSError
+    t0 = time.perf_counter()
+    with pytest.raises(lq.LqgDesignError, match=r"scheduler 'tcp://127.0.0.1:1': no Dask "
+                                                r"scheduler answered within 5 s"):
+        lq.sweep(_point, GRID, scheduler="tcp://127.0.0.1:1", progress=False)
+    # 5 s of retries, plus the client's start and stop on a loaded 2-core machine
+    assert time.perf_counter() - t0 < 15.0
