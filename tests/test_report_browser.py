@@ -41,29 +41,34 @@ def _chromium(tmp_path, *args):
     return subprocess.run(cmd, capture_output=True, text=True, timeout=180)
 
 
-@pytest.fixture(scope="module")
-def page(tmp_path_factory):
+@pytest.fixture(scope="module", params=["two modes, split", "one mode"])
+def page(request, tmp_path_factory):
+    """The report of a split two-mode controller (seven figures, strokes included), and of a
+    one-mode controller designed on 1-D telemetry (six)."""
     sc = lq.scenarios.micado(duration=12.0, seed=2)
-    run = lq.simulate(lq.integrator(0.3, fs=500.0, n_modes=2), sc.d, sc.loop, sc.noise_var,
+    one = request.param == "one mode"
+    d, nv = (sc.d[:, 0], sc.noise_var[0]) if one else (sc.d, sc.noise_var)
+    run = lq.simulate(lq.integrator(0.3, fs=500.0, n_modes=1 if one else 2), d, sc.loop, nv,
                       seed=3)
     tel = lq.Telemetry.from_simulation(run, sc.loop)
     hyb = lq.tune.design_hybrid(tel, lqg_modes=[0], orders=(8, 16), fudges=(1.0, 10.0),
                                 fine=False)
-    ctrl = with_split(hyb.controller, split_filter(10.0, fs=500.0))
+    ctrl = hyb.controller if one else with_split(hyb.controller, split_filter(10.0, fs=500.0))
     html = lq.report.controller_report(ctrl, loop=sc.loop, telemetry=tel, design=hyb,
                                        source="int.fits")
     path = tmp_path_factory.mktemp("report") / "report.html"
     lq.report.save_report(html, path)
-    return path
+    return path, 6 if one else 7
 
 
 def test_every_figure_renders_with_ink(page, tmp_path):
+    page, n_figures = page
     probe = tmp_path / "probe.html"
     probe.write_text(page.read_text().replace("</body>", BOXES, 1))
     dom = _chromium(tmp_path, "--dump-dom", probe.as_uri())
     assert dom.returncode == 0, dom.stderr[-2000:]
     boxes = json.loads(dom.stdout.split('<pre id="boxes">')[1].split("</pre>")[0])
-    assert len(boxes["figures"]) == page.read_text().count("<figure>") == 7
+    assert len(boxes["figures"]) == page.read_text().count("<figure>") == n_figures
     height = int(boxes["height"]) + 10
     shot = tmp_path / "page.png"
     res = _chromium(tmp_path, f"--screenshot={shot}", f"--window-size={WIDTH},{height}",
@@ -80,6 +85,7 @@ def test_every_figure_renders_with_ink(page, tmp_path):
 
 
 def test_prints_to_pdf(page, tmp_path):
+    page, _ = page
     pdf = tmp_path / "report.pdf"
     res = _chromium(tmp_path, f"--print-to-pdf={pdf}", "--no-pdf-header-footer", page.as_uri())
     assert res.returncode == 0 and pdf.exists(), res.stderr[-2000:]
