@@ -1,10 +1,11 @@
 """Sweep engine: speed-up of the default LocalCluster over ``scheduler="serial"``, same run.
 
-Run: ``python benchmarks/bench_sweep.py [--points N]``. The grid is the tip-tilt part of
-``studies/magnitude_sweep.py`` for the atm+windshake+vibrations case and the LQG (one
-``design()`` per axis, default search), on N magnitudes (default 6). Prints the wall time
-of each scheduler, the ratio, the machine's core count, and whether the two tables are
-identical (they must be: per-point seeds).
+Run: ``python benchmarks/bench_sweep.py [--points N] [--scheduler tcp://HOST:PORT]``. The
+grid is the tip-tilt part of ``studies/magnitude_sweep.py`` for the atm+windshake+vibrations
+case and the LQG (one ``design()`` per axis, default search), on N magnitudes (default 6).
+Prints the wall time of each scheduler (and of the existing cluster at ``--scheduler``,
+whose workers need not have the studies' scripts), the ratio, the machine's core count, and
+whether the tables are identical (they must be: per-point seeds).
 """
 
 from __future__ import annotations
@@ -26,20 +27,26 @@ import lqgdesign as lq  # noqa: E402
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--points", type=int, default=6)
+    ap.add_argument("--scheduler", default=None, help="also an existing cluster's tcp:// address")
     args = ap.parse_args()
     grid = {"case": ["atm+windshake+vibrations"],
             "magnitude": [float(m) for m in np.linspace(9.25, 17.25, args.points)],
             "controller": ["LQG"], "quick": [False]}
     times, tables = {}, {}
-    for name, kw in (("serial", {"scheduler": "serial"}), ("local cluster", {})):
+    runs = [("serial", {"scheduler": "serial"}), ("local cluster", {})]
+    if args.scheduler:
+        runs.append(("existing cluster", {"scheduler": args.scheduler}))
+    for name, kw in runs:
         t0 = time.perf_counter()
         tables[name] = lq.sweep(tip_tilt_point, grid, seed=5, progress=False, **kw)
         times[name] = time.perf_counter() - t0
-    same = tables["serial"].equals(tables["local cluster"])
+    same = all(tables["serial"].equals(t) for t in tables.values())
     print(f"{args.points} points (one design() per axis each), {os.cpu_count()} cores")
     print(f"serial {times['serial']:.1f} s, local cluster {times['local cluster']:.1f} s "
-          f"(including its start), speed-up {times['serial'] / times['local cluster']:.2f}; "
-          f"identical tables: {same}")
+          f"(including its start), speed-up {times['serial'] / times['local cluster']:.2f}"
+          + (f"; existing cluster {times['existing cluster']:.1f} s, speed-up "
+             f"{times['serial'] / times['existing cluster']:.2f}" if args.scheduler else "")
+          + f"; identical tables: {same}")
 
 
 if __name__ == "__main__":

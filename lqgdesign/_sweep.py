@@ -226,8 +226,8 @@ def _shipped(func) -> bytes:
 
 def _uninstalled_modules():
     """The top-level modules and packages of ``sys.modules`` that are neither in the
-    Python installation's folders nor part of an installed distribution (editable ones
-    included): a worker started elsewhere cannot import them."""
+    Python installation's folders nor part of an installed distribution (an editable
+    install counts as installed): a worker started elsewhere cannot import them."""
     from importlib.metadata import packages_distributions
 
     paths = sysconfig.get_paths()

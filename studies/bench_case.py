@@ -1,7 +1,9 @@
 """A bench-like scenario: best integrator gains and the LQG that ``design()`` makes, beside the
 seed's bench (gains 0.02 / 0.4 / 0.45, high fudge factors).
 
-Usage: ``python studies/bench_case.py [--output DIR] [--quick] [--scheduler serial|tcp://...]``.
+Usage: ``python studies/bench_case.py [--output DIR] [--quick] [--scheduler serial|tcp://HOST:PORT]
+[--workers N]``: one ``lqgdesign.sweep`` (a Dask LocalCluster by default, or the existing cluster
+at ``--scheduler``; ``--quick``: a small search, serially unless a scheduler or workers are given).
 
 The bench, as this study models it (each item an assumption where the seed gives no number):
 
@@ -29,13 +31,13 @@ comparison with the seed.
 from __future__ import annotations
 
 import argparse
-import functools
 import math
 import os
 import sys
 import warnings
 
 import numpy as np
+import sweep_common
 from matplotlib.figure import Figure
 from scipy.optimize import minimize_scalar
 
@@ -73,9 +75,11 @@ def bench_tilt() -> AtmosphericTilt:
     return AtmosphericTilt(atm, diameter=lq.scenarios.MICADO_DIAMETER)
 
 
-@functools.lru_cache(maxsize=1)
 def vibration_ratio() -> float:
-    """The MICADO vibrations' rms over the MICADO atmospheric tilt rms (per axis)."""
+    """The MICADO vibrations' rms over the MICADO atmospheric tilt rms (per axis).
+
+    Computed at each call (0.1 s): a ``functools.lru_cache`` wrapper would pickle by
+    reference to this script, which the workers of an existing cluster do not have."""
     tilt = lq.scenarios.micado("atm", duration=0.1, seed=0).psds["atm"]
     return 42.0 / math.sqrt(np.mean(np.trapezoid(tilt.values, tilt.freqs, axis=0)))
 
@@ -166,7 +170,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--output", default=".", help="folder for the CSV and the PNG")
     parser.add_argument("--quick", action="store_true", help="small search, serial")
-    parser.add_argument("--scheduler", default=None, help="'serial' or a tcp:// address")
+    sweep_common.add_sweep_options(parser)
     args = parser.parse_args(argv)
     cases = lq.scenarios.MICADO_CASES
     fractions = (0.1, DESIGN_FRACTION) if args.quick else LINE_FRACTIONS
@@ -176,8 +180,8 @@ def main(argv=None) -> int:
             for c in cases for x in fractions]
     grid += [{"case": cases[-1], "line_fraction": DESIGN_FRACTION, "vibration_scale": s,
               "design_lqg": True, "quick": args.quick} for s in scales if s != 1.0]
-    table = lq.sweep(bench_point, grid, scheduler="serial" if args.quick else args.scheduler,
-                     seed=8)
+    table = lq.sweep(bench_point, grid, scheduler=sweep_common.scheduler(args),
+                     n_workers=args.workers, seed=8)
     rows = []
     for r in table.to_dict("records"):
         lqg = r["lqg_rms_mas"]

@@ -1,7 +1,8 @@
 """How the seed's conclusion depends on the vibration line width.
 
-Usage: ``python studies/line_width.py [--output DIR] [--dampings Z ...] [--scheduler S]
-[--quick]``.
+Usage: ``python studies/line_width.py [--output DIR] [--dampings Z ...] [--quick]
+[--scheduler serial|tcp://HOST:PORT] [--workers N]`` (one ``lqgdesign.sweep``, as in
+``magnitude_sweep.py``).
 On the MICADO atm+windshake+vibrations case at magnitude 13.25, for vibration damping
 ratios from 1e-4 to 1e-2 (the seed's MICADO lines: 0.001): the minimum-variance bound
 of tip-tilt (what no controller can remove), the integrator (best gain) and the LQG of
@@ -22,6 +23,7 @@ import sys
 import warnings
 
 import numpy as np
+import sweep_common
 from magnitude_sweep import POL_SECONDS, high_order_point, tip_tilt_point
 from matplotlib.figure import Figure
 
@@ -67,13 +69,13 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--output", default=".", help="folder for the CSV and the PNG")
     parser.add_argument("--dampings", type=float, nargs="+", default=list(DAMPINGS))
-    parser.add_argument("--scheduler", default=None, help="'serial' or a tcp:// address")
     parser.add_argument("--quick", action="store_true",
                         help="two line widths, small search, serial (for the test suite)")
+    sweep_common.add_sweep_options(parser)
     args = parser.parse_args(argv)
     dampings = [1e-4, 1e-2] if args.quick else args.dampings
     table = lq.sweep(damping_point, {"damping": dampings, "quick": [args.quick]},
-                     scheduler="serial" if args.quick else args.scheduler, seed=3)
+                     scheduler=sweep_common.scheduler(args), n_workers=args.workers, seed=3)
     ho = high_order_point(MAGNITUDE, args.quick, None)["ho_rms_nm"]
     atm = tip_tilt_point("atm", MAGNITUDE, "LQG", args.quick, np.random.default_rng(4))
 

@@ -1,6 +1,7 @@
 """The order and fudge factor that ``design()`` picks per MICADO case, beside the seed's tables.
 
-Usage: ``python studies/lqg_parameters.py [--output DIR] [--magnitude M] [--quick]``. For
+Usage: ``python studies/lqg_parameters.py [--output DIR] [--magnitude M] [--quick]
+[--scheduler serial|tcp://HOST:PORT] [--workers N]``. For
 each case (magnitude 13.25 by default), ``design()`` with its full default search
 (subspace, fine stages) per axis, from 30 s of POL of a first integrator loop, on
 ``lqgdesign.sweep``. Printed beside the seed's values: its simulation table (orders 5 / 15
@@ -29,6 +30,7 @@ import sys
 import warnings
 
 import numpy as np
+import sweep_common
 
 import lqgdesign as lq
 from lqgdesign.report import save_csv
@@ -67,10 +69,11 @@ def main(argv=None) -> int:
     parser.add_argument("--output", default=".", help="folder for the CSV")
     parser.add_argument("--magnitude", type=float, default=lq.scenarios.MICADO_MAGNITUDE)
     parser.add_argument("--quick", action="store_true", help="small search, serial")
+    sweep_common.add_sweep_options(parser)
     args = parser.parse_args(argv)
     table = lq.sweep(case_point, {"case": list(lq.scenarios.MICADO_CASES),
                                   "magnitude": [args.magnitude], "quick": [args.quick]},
-                     scheduler="serial" if args.quick else None, seed=6)
+                     scheduler=sweep_common.scheduler(args), n_workers=args.workers, seed=6)
     rows = []
     for r in table.to_dict("records"):
         bench_order, bench_fudge = SEED_BENCH[r["case"]]

@@ -1,8 +1,8 @@
 """The seed's main figure: tip-tilt residual and Strehl at 2200 nm against guide-star magnitude.
 
 Usage: ``python studies/magnitude_sweep.py [--output DIR] [--magnitudes M ...] [--quick]
-[--scheduler serial|tcp://...] [--workers N]``. Two sweeps on ``lqgdesign.sweep`` (a Dask
-LocalCluster by default):
+[--scheduler serial|tcp://HOST:PORT] [--workers N]``. Two sweeps on ``lqgdesign.sweep`` (a
+Dask LocalCluster by default, or the existing cluster at ``--scheduler``):
 
 * tip-tilt, over the three MICADO cases x magnitudes (default 9.25 to 17.25 by 0.5) x two
   controllers: the integrator (gain per axis optimised on the exact PSD) and the LQG that
@@ -26,13 +26,16 @@ The Strehl at 2200 nm is Marechal on the high-order rms times the tip-tilt jitte
 (``analysis.strehl``, tip-tilt variance the mean of the two axes). Writes
 ``magnitude_sweep.csv`` (``case, magnitude, controller, tt_rms_mas, strehl, ho_rms_nm,
 order, fudge``), ``magnitude_sweep.png``, and prints the seed's conclusions with numbers.
-``--quick``: one case, two magnitudes, a small search, serially (for the test suite).
+The tip-tilt sweep keeps its points in ``tip_tilt.csv`` (with its identity,
+``tip_tilt.csv.json``): run again with the same options and folder, an interrupted run
+resumes; with other options, it is refused (give another folder). ``--quick``: two cases,
+two magnitudes, a small search, the high orders 4 to 10 on a coarser grid, serially unless
+``--scheduler`` or ``--workers`` is given (for the test suite).
 """
 
 from __future__ import annotations
 
 import argparse
-import functools
 import math
 import os
 import sys
@@ -40,6 +43,7 @@ import time
 import warnings
 
 import numpy as np
+import sweep_common
 from matplotlib.figure import Figure
 
 import lqgdesign as lq
@@ -81,19 +85,31 @@ def tip_tilt_point(case, magnitude, controller, quick, rng):
             "fudge": float(np.exp(np.mean(np.log(fudges))))}
 
 
-@functools.lru_cache(maxsize=2)
-def _high_order_psd(modes):
-    """Sampled PSDs of the high-order modes (nm^2/Hz) and their variances: once per worker."""
-    atm = Atmosphere(zenith_angle=lq.scenarios.MICADO_ZENITH)
-    model = ModalAtmosphere(modes=modes, atmosphere=atm, diameter=lq.scenarios.MICADO_DIAMETER)
-    return model.sampled_psd(fs=lq.scenarios.MICADO_FS, n_grid=8192), model.variance(), atm
+# (modes, n_grid) -> _high_order_psd(modes, n_grid), filled once per process (each worker:
+# 24 s for all the modes, 0.6 s for the quick form). A plain dict, not functools.lru_cache:
+# a cache wrapper pickles by reference to this script, which the workers of an existing
+# cluster do not have
+_high_order_psds: dict = {}
+
+
+def _high_order_psd(modes, n_grid):
+    """Sampled PSDs of the high-order modes (nm^2/Hz), their variances and the atmosphere."""
+    if (modes, n_grid) not in _high_order_psds:
+        atm = Atmosphere(zenith_angle=lq.scenarios.MICADO_ZENITH)
+        model = ModalAtmosphere(modes=modes, atmosphere=atm,
+                                diameter=lq.scenarios.MICADO_DIAMETER)
+        _high_order_psds[modes, n_grid] = (
+            model.sampled_psd(fs=lq.scenarios.MICADO_FS, n_grid=n_grid), model.variance(), atm)
+    return _high_order_psds[modes, n_grid]
 
 
 def high_order_point(magnitude, quick, rng):
     """High-order residual rms (nm) under per-mode integrators, with what the model leaves out."""
     del rng                                   # deterministic: the exact PSDs
-    modes = HO_MODES[:7] if quick else HO_MODES           # quick: radial orders 2 and 3
-    psd, turb, atm = _high_order_psd(modes)
+    # quick: radial orders 2 and 3, on a 4 times coarser grid (0.24 Hz; the total changes
+    # by 0.03 %, the modelled part by 5 %, in a tenth of the time)
+    modes, n_grid = (HO_MODES[:7], 2048) if quick else (HO_MODES, 8192)
+    psd, turb, atm = _high_order_psd(modes, n_grid)
     loop = lq.Loop(lq.scenarios.MICADO_FS, delay=lq.scenarios.MICADO_DELAY)
     nv = PyramidNoise().modal_variance(magnitude, modes)
     gains = lq.best_integrator_gain(psd, loop, nv, leak=0.99, n_grid=20)
@@ -111,13 +127,13 @@ def high_order_point(magnitude, quick, rng):
 
 
 def run(cases, magnitudes, quick=False, scheduler=None, workers=None, output=None):
-    """The two sweeps, merged into rows of :data:`HEADER`."""
-    sched = "serial" if quick else scheduler
+    """The two sweeps (on ``scheduler``, as for :func:`lqgdesign.sweep`), merged into rows
+    of :data:`HEADER`."""
     ho = lq.sweep(high_order_point, {"magnitude": list(magnitudes), "quick": [quick]},
-                  scheduler=sched, n_workers=workers, seed=1)
+                  scheduler=scheduler, n_workers=workers, seed=1)
     tt = lq.sweep(tip_tilt_point, {"case": list(cases), "magnitude": list(magnitudes),
                                    "controller": list(CONTROLLERS), "quick": [quick]},
-                  scheduler=sched, n_workers=workers, seed=2,
+                  scheduler=scheduler, n_workers=workers, seed=2,
                   output=None if output is None else os.path.join(output, "tip_tilt.csv"))
     ho_rms = dict(zip(ho["magnitude"], ho["ho_rms_nm"], strict=True))
     rows = []
@@ -177,16 +193,15 @@ def main(argv=None) -> int:
     parser.add_argument("--output", default=".", help="folder for the CSV and the PNG")
     parser.add_argument("--magnitudes", type=float, nargs="+", default=None)
     parser.add_argument("--quick", action="store_true",
-                        help="one case, two magnitudes, small search, serial")
-    parser.add_argument("--scheduler", default=None, help="'serial' or a tcp:// address")
-    parser.add_argument("--workers", type=int, default=None, help="local cluster workers")
+                        help="two cases, two magnitudes, small search, serial")
+    sweep_common.add_sweep_options(parser)
     args = parser.parse_args(argv)
     t0 = time.perf_counter()
     cases = (("atm", "atm+windshake+vibrations") if args.quick
              else lq.scenarios.MICADO_CASES)
     mags = args.magnitudes or ((11.25, 15.25) if args.quick else MAGNITUDES)
     os.makedirs(args.output, exist_ok=True)
-    rows, ho = run(cases, mags, args.quick, args.scheduler, args.workers, args.output)
+    rows, ho = run(cases, mags, args.quick, sweep_common.scheduler(args), args.workers, args.output)
     save_csv(rows, os.path.join(args.output, "magnitude_sweep.csv"), header=HEADER)
     save_figure(figure(rows), os.path.join(args.output, "magnitude_sweep.png"), dpi=110)
     print(f"{'case':>26} {'mag':>6} {'controller':>10} {'TT mas':>8} {'Strehl':>7} "
