@@ -129,12 +129,13 @@ def high_order_point(magnitude, quick, rng):
 def run(cases, magnitudes, quick=False, scheduler=None, workers=None, output=None):
     """The two sweeps (on ``scheduler``, as for :func:`lqgdesign.sweep`), merged into rows
     of :data:`HEADER`."""
-    ho = lq.sweep(high_order_point, {"magnitude": list(magnitudes), "quick": [quick]},
-                  scheduler=scheduler, n_workers=workers, seed=1)
+    # the tip-tilt sweep first: a tip_tilt.csv of other options is refused before any work
     tt = lq.sweep(tip_tilt_point, {"case": list(cases), "magnitude": list(magnitudes),
                                    "controller": list(CONTROLLERS), "quick": [quick]},
                   scheduler=scheduler, n_workers=workers, seed=2,
                   output=None if output is None else os.path.join(output, "tip_tilt.csv"))
+    ho = lq.sweep(high_order_point, {"magnitude": list(magnitudes), "quick": [quick]},
+                  scheduler=scheduler, n_workers=workers, seed=1)
     ho_rms = dict(zip(ho["magnitude"], ho["ho_rms_nm"], strict=True))
     rows = []
     for r in tt.to_dict("records"):
