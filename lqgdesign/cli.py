@@ -45,6 +45,7 @@ from ._files import file_sha256
 from ._simulate import simulate, simulate_split
 from ._version import VERSION
 from .actuator import Actuator
+from .analysis._og import OG_LIMITS
 from .errors import LqgDesignError, LqgDesignWarning, UnstableError
 from .identify import noise_variance
 from .loop import Loop
@@ -456,8 +457,9 @@ def _og_range(text):
         lo, hi = (float(x) for x in text.split(":"))
     except ValueError:
         raise LqgDesignError(f"--og-range must be LO:HI (two numbers), got {text!r}") from None
-    if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
-        raise LqgDesignError(f"--og-range must have 0 < LO < HI, got {text!r}")
+    a, b = OG_LIMITS
+    if not (np.isfinite(lo) and np.isfinite(hi) and a <= lo < hi <= b):
+        raise LqgDesignError(f"--og-range must have {a:g} <= LO < HI <= {b:g}, got {text!r}")
     return lo, hi
 
 

@@ -106,6 +106,8 @@ def test_split_design_and_plain_array_input(files, tmp_path, capsys):
     (["design", "{bad}", "-o", "c.txt"], "must end in"),
     (["design", "{tel}", "-o", "c.fits", "--og-range", "3:1"], "og-range"),
     (["design", "{tel}", "-o", "c.fits", "--og-range", "a:b"], "og-range"),
+    (["design", "{tel}", "-o", "c.fits", "--og-range", "1e-300:2"], "0.001 <= LO < HI <= 1000"),
+    (["design", "{tel}", "-o", "c.fits", "--og-range", "0.5:1e9"], "0.001 <= LO < HI <= 1000"),
     (["design", "{tel}", "-o", "c.fits", "--modes", "5", "--quiet"], "--modes"),
     (["design", "{bad}", "-o", "c.fits"], "not a readable FITS"),
     (["design", "{tel}", "-o", "nowhere/c.fits"], "does not exist"),
