@@ -153,7 +153,7 @@ def warnings_as_errors():
 
 
 def _unchecked(hint) -> str:
-    return f"{hint}(path, verify=False) reads it without the check"
+    return f"if it is trusted, {hint}(path, verify=False) reads it in Python without the check"
 
 
 def _os_failure(path, exc) -> DataFileError | None:
