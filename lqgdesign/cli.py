@@ -255,8 +255,9 @@ def _design(args) -> int:
             ctrl, loop=hyb.loop, telemetry=tel, design=hyb, og_range=og_range,
             source=_source(args.telemetry), command=_command(args.argv),
             noise_source=noise_source)
-        out.stage(args.output, lambda p: controllers.save(ctrl, p, design=hyb,
-                                                          telemetry=args.telemetry))
+        out.stage(args.output, lambda p: controllers.save(
+            ctrl, p, design=hyb, telemetry=args.telemetry,
+            noise_source="given" if given is not None else "estimated"))
         if page is not None:
             out.stage(args.report, lambda p: report.save_report(page, p))
         out.commit()

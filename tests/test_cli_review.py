@@ -383,6 +383,7 @@ def test_noise_var_precedence_provenance_and_refusal(designs, tmp_path, capsys):
     floor = float(noise_variance(pol - pol.mean(), fs=FS)[0])
     # the fixture's design estimated the noise: the file and the report say so
     assert load(paths["ctrl"]).header["NOISE1"] == pytest.approx(floor, rel=1e-9)
+    assert load(paths["ctrl"]).header["NOISESRC"] == "estimated"
     assert "estimated from the record" in page_text(paths["report"])
     # given: the design uses it, the file records it, the report and the summary say so
     ctrl, rep = tmp_path / "given.fits", tmp_path / "given.html"
@@ -391,6 +392,7 @@ def test_noise_var_precedence_provenance_and_refusal(designs, tmp_path, capsys):
     assert code == 0, err
     assert "noise variance given with --noise-var" in out
     assert load(ctrl).header["NOISE1"] == 0.04
+    assert load(ctrl).header["NOISESRC"] == "given"
     assert re.search(r"0\.04 \(given with --noise-var\)", page_text(rep))
     # analyze: --noise-var first, then the record's estimate; the file's NOISEi only when no
     # record is given

@@ -137,7 +137,19 @@ def test_bad_arguments(tmp_path, design):
              telemetry=tmp_path / "missing.fits")
     with pytest.raises(LqgDesignError, match="design is for 1 mode"):
         save(lq.integrator([0.3, 0.3], fs=FS), tmp_path / "c.fits", design=design)
+    with pytest.raises(LqgDesignError, match="noise_source must be 'given' or 'estimated'"):
+        save(design.controller, tmp_path / "c.fits", design=design, noise_source="guessed")
+    with pytest.raises(LqgDesignError, match="noise_source needs the design"):
+        save(design.controller, tmp_path / "c.fits", delay=2, noise_source="given")
     assert os.listdir(tmp_path) == []
+
+
+@pytest.mark.parametrize("suffix", SUFFIXES)
+def test_noise_source_round_trips(tmp_path, design, suffix):
+    for source in ("given", "estimated"):
+        save(design.controller, tmp_path / f"{source}{suffix}", design=design,
+             noise_source=source)
+        assert load(tmp_path / f"{source}{suffix}").header["NOISESRC"] == source
 
 
 @pytest.mark.parametrize("suffix", SUFFIXES)

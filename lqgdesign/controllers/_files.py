@@ -9,7 +9,8 @@ FITS layout (format ``lqgdesign-controller``, version 1), readable by any FITS t
   the input telemetry file, when given), and from the design when given: ``NOISEi``
   (noise variance of mode i), ``KINDi`` (``LQG`` or ``integrator``), ``ORDERi``,
   ``HORIZi`` and ``FUDGEi`` (LQG modes), ``GAINi`` and ``LEAKi`` (integrator modes),
-  ``METHOD``, ``OGLO`` / ``OGHI`` (the og_range of a robust design); these provenance
+  ``METHOD``, ``OGLO`` / ``OGHI`` (the og_range of a robust design), ``NOISESRC``
+  (``given`` or ``estimated``: where the noise variances came from); these provenance
   values are rounded to 15 significant digits (a FITS value holds 20 characters), ``FS`` is
   stored exactly (refused if it cannot be);
 - image HDUs ``A1``, ``B1``, ``C1``: the RTC form ``s_k = A1 s_{k-1} + B1 y_k``,
@@ -101,7 +102,8 @@ class ControllerFile:
     header: MappingProxyType
 
 
-def save(controller, path, *, delay=None, design=None, telemetry=None) -> None:
+def save(controller, path, *, delay=None, design=None, telemetry=None,
+         noise_source=None) -> None:
     """Write ``controller`` in its RTC form to ``path`` (``.fits`` or ``.npz``), atomically.
 
     Parameters
@@ -119,6 +121,10 @@ def save(controller, path, *, delay=None, design=None, telemetry=None) -> None:
         method and og_range go in the header.
     telemetry : str or os.PathLike, optional
         The telemetry file the design came from: its SHA-256 goes in the header.
+    noise_source : {"given", "estimated"}, optional
+        Where the design's noise variances came from (given by the user, e.g. from the
+        guide star's flux, or estimated from the record's white floor): ``NOISESRC`` in the
+        header.
 
     Raises
     ------
@@ -145,6 +151,14 @@ def save(controller, path, *, delay=None, design=None, telemetry=None) -> None:
             raise LqgDesignError(f"telemetry: {exc}") from None
     if design is not None:
         header |= _design_header(design, m)
+    if noise_source is not None:
+        if noise_source not in ("given", "estimated"):
+            raise LqgDesignError(
+                f"noise_source must be 'given' or 'estimated', got {noise_source!r}")
+        if design is None:
+            raise LqgDesignError("noise_source needs the design whose noise variances it "
+                                 "describes (design=)")
+        header["NOISESRC"] = noise_source
     writer = _write_fits if kind == ".fits" else _write_npz
     atomic_write(path, lambda f: writer(header, (A1, B1, C1), f))
 
@@ -271,6 +285,7 @@ _COMMENTS = {"LQGFMT": "file layout: lqgdesign controller", "LQGVER": "version o
              "NMODES": "number of measured modes", "NSTATES": "states of the RTC form",
              "SPLIT": "two outputs per mode (slow, fast)", "SWVER": "lqgdesign version",
              "TELSHA": "", "METHOD": "identification method",
+             "NOISESRC": "noise variances given or estimated",
              "OGLO": "og_range lower end (robust design)",
              "OGHI": "og_range upper end (robust design)", "OUT": "output label",
              "NOISE": "noise variance of the mode", "KIND": "controller of the mode",
