@@ -40,7 +40,7 @@ import numpy as np
 from matplotlib.backend_bases import FigureCanvasBase
 from tqdm import tqdm
 
-from . import analysis, controllers, demo, report, scenarios, tune
+from . import analysis, controllers, demo, identify, report, scenarios, tune
 from ._files import file_sha256
 from ._simulate import simulate, simulate_split
 from ._version import VERSION
@@ -239,7 +239,10 @@ def _design(args) -> int:
             raise LqgDesignError(f"--jobs must be an integer >= 1, got {args.jobs}")
         if args.split is not None and not (np.isfinite(args.split) and args.split > 0):
             raise LqgDesignError(f"--split must be a cut-off in Hz > 0, got {args.split:g}")
-        tel = _read_telemetry(args.telemetry, args.fs, args.delay)
+        # glitches repaired once (one warning), so that the noise check, the design and the
+        # report all see the record the design sees
+        tel, outliers = identify.repair_telemetry(
+            _read_telemetry(args.telemetry, args.fs, args.delay))
         modes = _modes(args.modes, tel.n_modes)
         split = _split(args.split, tel.fs)
         given = _given_noise_var(args.noise_var, tel)
@@ -254,7 +257,7 @@ def _design(args) -> int:
         page = None if not args.report else report.controller_report(
             ctrl, loop=hyb.loop, telemetry=tel, design=hyb, og_range=og_range,
             source=_source(args.telemetry), command=_command(args.argv),
-            noise_source=noise_source)
+            noise_source=noise_source, outliers=outliers)
         out.stage(args.output, lambda p: controllers.save(
             ctrl, p, design=hyb, telemetry=args.telemetry,
             noise_source="given" if given is not None else "estimated"))
@@ -284,9 +287,10 @@ def _analyze(args) -> int:
                                  "the record the controller is analysed on")
         cf = controllers.load(args.controller)
         loop = Loop(cf.fs, cf.delay)
-        tel, nv, source = None, None, None
+        tel, nv, source, outliers = None, None, None, None
         if args.telemetry:
-            tel = _read_telemetry(args.telemetry, args.fs, args.delay, plain=(cf.fs, cf.delay))
+            tel, outliers = identify.repair_telemetry(
+                _read_telemetry(args.telemetry, args.fs, args.delay, plain=(cf.fs, cf.delay)))
             if tel.n_modes != cf.n_modes or abs(tel.fs - cf.fs) > 1e-9 * cf.fs \
                     or tel.delay != cf.delay:
                 raise LqgDesignError(
@@ -324,7 +328,7 @@ def _analyze(args) -> int:
                 cf.controller, loop=loop, telemetry=tel, noise_var=nv, og_range=og_range,
                 source=_source(args.telemetry) if tel else None, command=_command(args.argv),
                 title=f"lqgdesign analysis of {Path(args.controller).name}",
-                noise_source=source)
+                noise_source=source, outliers=outliers)
             out.stage(args.report, lambda p: report.save_report(page, p))
             out.commit()
             lines.append(f"report written to {args.report}")

@@ -413,3 +413,35 @@ def test_noise_var_precedence_provenance_and_refusal(designs, tmp_path, capsys):
         assert code == 2 and one_line(err).startswith("lqgdesign: error: --noise-var"), err
         assert "can hold" in err and no_progress(err)
     assert not (tmp_path / "x.fits").exists()
+
+
+# ------------------------------------------------------------------ item 5 through the CLI
+def test_a_glitch_is_repaired_once_for_the_design_the_report_and_analyze(tmp_path, capsys):
+    # one bad frame in the measurements: design warns once (one line), the report says the
+    # figures are of the repaired record, and analyze against the spiked record gives what
+    # it gives against the clean one (the same repaired POL, to rounding)
+    tel = record(1, noise_var=0.05, seed=11)
+    y = np.array(tel.measurements)
+    y[1000] = 1e6
+    spiked = lq.Telemetry(y, tel.commands, fs=FS, delay=2)
+    tel.save(tmp_path / "clean.fits")
+    spiked.save(tmp_path / "spiked.fits")
+    code, _, err = run_cli(["design", tmp_path / "spiked.fits", "-o", tmp_path / "c.fits",
+                            "--report", tmp_path / "r.html", "--quick", "--jobs", "1",
+                            "--quiet"], capsys)
+    assert code == 0, err
+    [line] = err.strip().splitlines()
+    assert line.startswith("lqgdesign: warning: telemetry POL: 1 outlying sample") \
+        and "frame 1000" in line
+    assert "repaired as glitches before the design" in page_text(tmp_path / "r.html")
+    printed = {}
+    for name in ("clean", "spiked"):
+        code, out, err = run_cli(["analyze", tmp_path / "c.fits", "--telemetry",
+                                  tmp_path / f"{name}.fits"], capsys)
+        assert code == 0, err
+        row = next(x for x in out.splitlines() if x.strip().startswith("0 ")
+                   and len(x.split()) == 4)
+        printed[name] = [float(x) for x in row.split()[1:]]
+    # the repaired sample is the AR interpolation, not the clean value: the replayed rms
+    # and the bound of the two records agree to a few percent (one sample of 2048)
+    np.testing.assert_allclose(printed["spiked"], printed["clean"], rtol=0.03)

@@ -315,3 +315,40 @@ def test_design_names_the_mode():
     pol[1000, 1] = 1e6
     with pytest.warns(lq.OutlierWarning, match=r"1 outlying sample in mode 1 repaired"):
         lq.design(pol, fs=FS, noise_var=1.0, orders=(4, 8), fudges=(1.0,), fine=False)
+
+
+@pytest.mark.parametrize("og_est", [1.0, 0.6])
+def test_repair_telemetry_writes_the_repaired_pol_back_into_the_measurements(og_est):
+    # the repaired record's POL is exactly repair_outliers of the original POL, and every
+    # other sample of the record is unchanged; the warning names the telemetry frame
+    d = TRUE.simulate(6000, seed=3)
+    run = lq.simulate(lq.integrator(0.3, fs=FS), d, LOOP, 1.0, seed=4)
+    y = run.measurement.copy()
+    y[2500] = 1e6
+    tel = lq.Telemetry(y, run.command, fs=FS, delay=2, og_est=og_est)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fixed, mask = lq.identify.repair_telemetry(tel)
+    [w] = outlier_warnings(caught)
+    assert "frame 2500" in str(w.message)
+    assert mask.shape == tel.pol().shape and np.flatnonzero(mask).tolist() == [2498]
+    np.testing.assert_allclose(fixed.pol(), repair_outliers(tel.pol()), rtol=0, atol=1e-9)
+    changed = np.flatnonzero(fixed.measurements != tel.measurements)
+    assert changed.tolist() == [2500]
+    np.testing.assert_array_equal(fixed.commands, tel.commands)
+    # the design of the repaired record finds nothing more to repair
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", lq.OutlierWarning)
+        assert not lq.identify.find_outliers(fixed.pol()).any()
+
+
+def test_repair_telemetry_of_a_clean_record_is_the_record():
+    d = TRUE.simulate(4000, seed=5)
+    run = lq.simulate(lq.integrator(0.3, fs=FS), d, LOOP, 1.0, seed=6)
+    tel = lq.Telemetry(run.measurement, run.command, fs=FS, delay=2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", lq.OutlierWarning)
+        fixed, mask = lq.identify.repair_telemetry(tel)
+    assert fixed is tel and not mask.any()
+    with pytest.raises(lq.LqgDesignError, match="telemetry must be a lqgdesign.Telemetry"):
+        lq.identify.repair_telemetry(tel.pol())

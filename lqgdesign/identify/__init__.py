@@ -1,6 +1,7 @@
 """Identification of POL disturbance models: AR, subspace, refinement, noise, diagnostics;
 and of the loop's hardware: the optical gain (probe) and a mirror's bandwidth (sine test);
-and the glitches of a record (``find_outliers``, ``repair_outliers``).
+and the glitches of a record (``find_outliers``, ``repair_outliers``,
+``repair_telemetry``).
 
 The identification functions work from the POL measurement sequence ``pol``
 (disturbance plus white measurement noise, shape (n_steps,) or (n_steps, n_modes)),
@@ -36,6 +37,7 @@ from ._outliers import (
     OUTLIER_THRESHOLD,
     find_outliers,
     repair_outliers,
+    repair_telemetry,
 )
 from ._refine import REFINE_HOLDOUT, RefineResult, refine
 from ._result import IdentificationResult
@@ -74,7 +76,7 @@ __all__ = [
     "ar", "bic", "count_params", "default_horizon", "find_outliers", "innovations",
     "ljung_box",
     "noise_variance", "optical_gain", "prediction_error", "refine", "remove_noise",
-    "repair_outliers",
+    "repair_outliers", "repair_telemetry",
     "select_order", "simulate_sine_test", "sine_test",
     "stabilize_roots", "stable_least_squares", "subspace", "subspace_singular_values",
 ]

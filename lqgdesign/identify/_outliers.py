@@ -76,7 +76,8 @@ from .. import _validate as v
 from ..errors import LqgDesignError, OutlierWarning
 
 __all__ = ["OUTLIER_AR_ORDER", "OUTLIER_BLOCK", "OUTLIER_MAX_BURST", "OUTLIER_MAX_FRACTION",
-           "OUTLIER_MIN_STEPS", "OUTLIER_THRESHOLD", "find_outliers", "repair_outliers"]
+           "OUTLIER_MIN_STEPS", "OUTLIER_THRESHOLD", "find_outliers", "repair_outliers",
+           "repair_telemetry"]
 
 #: abnormal frame-to-frame change, in robust sigmas of the first difference
 OUTLIER_THRESHOLD = 8.0
@@ -198,6 +199,71 @@ def repair_outliers(pol, *, mask=None, threshold=OUTLIER_THRESHOLD) -> np.ndarra
     for i in np.flatnonzero(bad.any(axis=0)):
         out[:, i] = _interpolate(x[:, i], bad[:, i])
     return out.reshape(np.shape(pol))
+
+
+def repair_telemetry(telemetry, *, mask=None):
+    """The telemetry with the glitches of its POL repaired, as :func:`lqgdesign.design` sees it.
+
+    The POL ``p_k = y_k / og_est + u_{k-delay}`` is repaired as in ``design()``
+    (:func:`find_outliers`, then :func:`repair_outliers`), and each repaired POL sample is
+    written back into the measurement it came from, ``y_k = og_est (p_k - u_{k-delay})``, so
+    that the returned record's :meth:`~lqgdesign.Telemetry.pol` is the repaired POL and
+    every analysis of it (PSD, noise floor, replay) sees what the design saw. Commands are
+    kept: a glitch in a recorded command shows up in the POL ``delay`` frames later, and is
+    repaired there.
+
+    Parameters
+    ----------
+    telemetry : Telemetry
+        A closed-loop record.
+    mask : bool array, optional
+        The POL samples to repair, shaped like :meth:`~lqgdesign.Telemetry.pol` (e.g. a
+        design's ``outliers``); default: found by :func:`find_outliers`, with the warning
+        below (none when the mask is given).
+
+    Returns
+    -------
+    (Telemetry, bool array)
+        The repaired record (``telemetry`` itself when nothing was found) and the mask of
+        the repaired POL rows, shaped like :meth:`~lqgdesign.Telemetry.pol`.
+
+    Raises
+    ------
+    LqgDesignError
+        Not a Telemetry, or glitches that cannot be repaired (as ``design()``).
+
+    Warns
+    -----
+    OutlierWarning
+        Once, counting the repaired samples and naming their telemetry frames.
+    """
+    from ..telemetry import Telemetry
+
+    if not isinstance(telemetry, Telemetry):
+        raise LqgDesignError(f"telemetry must be a lqgdesign.Telemetry, got "
+                             f"{type(telemetry).__name__}")
+    pol = telemetry.pol()
+    data = v.series("telemetry POL", pol, min_length=OUTLIER_MIN_STEPS)
+    if mask is None:
+        fixed, mask = _repair_record(data, name="telemetry POL", offset=telemetry.delay,
+                                     stacklevel=3)
+    else:
+        if np.shape(mask) not in (np.shape(pol), data.shape):
+            raise LqgDesignError(f"mask must have the POL's shape {np.shape(pol)}, got "
+                                 f"{np.shape(mask)}")
+        mask = np.asarray(mask, dtype=bool).reshape(data.shape)
+        fixed = repair_outliers(data, mask=mask) if mask.any() else data
+    if not mask.any():
+        return telemetry, mask.reshape(np.shape(pol))
+    d = telemetry.delay
+    y = np.array(telemetry.measurements, dtype=float).reshape(telemetry.n_steps, -1)
+    u = np.asarray(telemetry.commands, dtype=float).reshape(telemetry.n_steps, -1)
+    rows, cols = np.nonzero(mask)
+    y[rows + d, cols] = telemetry.og_est[cols] * (fixed[rows, cols] - u[rows, cols])
+    repaired = Telemetry(y.reshape(np.shape(telemetry.measurements)), telemetry.commands,
+                         fs=telemetry.fs, delay=d, og_est=telemetry.og_est,
+                         units=telemetry.units)
+    return repaired, mask.reshape(np.shape(pol))
 
 
 # ------------------------------------------------------------------ for design()

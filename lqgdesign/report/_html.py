@@ -48,7 +48,7 @@ from ..analysis import (
 from ..controllers import integrator
 from ..controllers._base import controller_matrices
 from ..errors import LqgDesignError
-from ..identify import noise_variance
+from ..identify import noise_variance, repair_telemetry
 from ..loop import Loop, require_loop
 from ..telemetry import Telemetry
 from ..tune import best_integrator_gain
@@ -80,7 +80,7 @@ class _Section:
 def controller_report(controller, *, loop: Loop, telemetry: Telemetry | None = None,
                       design=None, noise_var=None, og_range=None, source=None,
                       title: str | None = None, command: str | None = None,
-                      noise_source: str | None = None) -> str:
+                      noise_source: str | None = None, outliers=None) -> str:
     """The HTML report of ``controller`` (see the module docstring), as a string.
 
     Parameters
@@ -111,6 +111,10 @@ def controller_report(controller, *, loop: Loop, telemetry: Telemetry | None = N
     noise_source : str, optional
         Where the noise variance came from, as the provenance section says it (default:
         "given", "the design's" or "estimated", after the rule above).
+    outliers : bool array, optional
+        The POL samples of ``telemetry`` repaired as glitches before the design
+        (:func:`lqgdesign.identify.repair_telemetry`; default the design's ``outliers``):
+        the report judges the repaired record, as the design did, and says so.
 
     Notes
     -----
@@ -149,6 +153,17 @@ def controller_report(controller, *, loop: Loop, telemetry: Telemetry | None = N
                 f"telemetry ({telemetry.n_modes} modes at {telemetry.fs:g} Hz, delay "
                 f"{telemetry.delay}) must match the controller ({m} modes at {loop.fs:g} Hz, "
                 f"delay {loop.delay})")
+        if outliers is None:
+            outliers = getattr(design, "outliers", None)
+        if outliers is not None and np.any(outliers):
+            # the record as the design saw it: its glitches repaired
+            telemetry, _ = repair_telemetry(telemetry, mask=outliers)
+            rows = np.flatnonzero(np.reshape(outliers, (-1, m)).any(axis=1)) + telemetry.delay
+            warnings.append(
+                f"{int(np.sum(outliers))} POL sample(s) repaired as glitches before the "
+                f"design (telemetry frames {', '.join(str(r) for r in rows[:5])}"
+                + (" and more" if rows.size > 5 else "") + "): the figures show the repaired "
+                "record")
         pol = telemetry.pol().reshape(-1, m)            # (n, 1) for a one-mode record
         pol = pol - pol.mean(axis=0)
         if noise_var is not None:
