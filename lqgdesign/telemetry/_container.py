@@ -258,15 +258,10 @@ class Telemetry:
         path : str or os.PathLike
             A ``.fits`` or ``.npz`` telemetry file.
         verify : bool
-            True (default): the file must prove it is unchanged since it was written: every
-            HDU of a FITS file must carry ``CHECKSUM`` and ``DATASUM`` cards that match its
-            bytes, and an NPZ file the ``sha256`` of its arrays that matches them; a file
-            without them (checksum cards removed, a file rewritten by another tool, an NPZ
-            written by an lqgdesign older than this check) is refused like a damaged one.
-            False: these checks are skipped, and the samples and header values in the file,
-            changed or not, are what is returned; the other checks (layout, shapes, finite
-            samples, metadata ranges) still apply. Pass False only for a file you know was
-            edited on purpose.
+            True (default): the file must prove it is unchanged since it was written (FITS
+            checksum cards, an NPZ's SHA-256), and a file without that proof is refused.
+            False: the check is skipped and the values in the file, changed or not, are
+            returned. Details in :func:`load_telemetry`.
 
         Raises
         ------
