@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["NOT_AVAILABLE_NOTE", "not_available", "ratio_text", "rms_text"]
+# helpers of the report and the command line, not public API
+__all__: list[str] = []
 
 #: what a table's ``n/a`` means (printed under the table when one appears)
 NOT_AVAILABLE_NOTE = (
