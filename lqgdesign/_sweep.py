@@ -37,6 +37,7 @@ types. A point that raises, or whose worker dies, is reported with its parameter
 
 from __future__ import annotations
 
+import asyncio
 import hashlib
 import inspect
 import io
@@ -281,14 +282,32 @@ def _connect(scheduler):
     :data:`_CONNECT_TIMEOUT` seconds."""
     from distributed import Client
 
+    # the address is asked who it is first: a Client built against a service that is not
+    # Dask fails too, but leaves a half-made client whose clean-up prints a traceback later
     try:
-        return Client(scheduler, timeout=_CONNECT_TIMEOUT, set_as_default=False)
+        identity = asyncio.run(_identity(scheduler))
+        kind = identity.get("type") if isinstance(identity, dict) else None
+        if kind != "Scheduler":
+            reason = f"it answered as {kind or 'something else'}, not as a Dask scheduler"
+        else:
+            return Client(scheduler, timeout=_CONNECT_TIMEOUT, set_as_default=False)
     except Exception as exc:  # noqa: BLE001 - refused, unreachable, timed out, not Dask
-        reason = " ".join(f"{type(exc).__name__}: {exc}".split())
-    # raised outside the handler: the half-made client is not kept alive by the context
+        reason = " ".join(f"{type(exc).__name__}: {exc}".split())[:200]
     raise LqgDesignError(f"scheduler {scheduler!r}: no Dask scheduler answered within "
                          f"{_CONNECT_TIMEOUT:g} s ({reason}); start one (dask scheduler) "
                          "or check the address")
+
+
+async def _identity(address):
+    """What the server at ``address`` says it is (Dask's ``identity`` call), within
+    :data:`_CONNECT_TIMEOUT` seconds."""
+    from distributed.core import rpc
+
+    remote = rpc(address, timeout=_CONNECT_TIMEOUT)
+    try:
+        return await asyncio.wait_for(remote.identity(), _CONNECT_TIMEOUT)
+    finally:
+        await remote.close_rpc()
 
 
 def _lost(exc) -> str:
@@ -309,10 +328,10 @@ def _check_scheduler(scheduler):
         try:
             parts = urlsplit(scheduler)
             port = parts.port
-        except ValueError:
-            port = None
-        if parts.hostname and port and not (parts.path or parts.query or parts.fragment
-                                            or parts.username):
+        except ValueError:                               # e.g. 'tcp://[::1': no address
+            parts, port = None, None
+        if parts is not None and parts.hostname and port and not (
+                parts.path or parts.query or parts.fragment or parts.username):
             return
     raise LqgDesignError(
         f"scheduler must be None (a local cluster), 'serial' or a 'tcp://host:port' "

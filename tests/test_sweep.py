@@ -2,6 +2,9 @@
 sweep's identity, clear errors."""
 
 import json
+import subprocess
+import sys
+import textwrap
 import time
 
 import numpy as np
@@ -327,7 +330,8 @@ def test_bad_options(tmp_path):
 
 @pytest.mark.parametrize("address", ["tcp://", "tcp://127.0.0.1", "tcp://:8786",
                                      "tcp://127.0.0.1:0", "tcp://127.0.0.1:99999",
-                                     "tcp://127.0.0.1:abc", "tcp://127.0.0.1:8786/x"])
+                                     "tcp://127.0.0.1:abc", "tcp://127.0.0.1:8786/x",
+                                     "tcp://[::1"])
 def test_malformed_scheduler_addresses_are_refused_at_once(address):
     with pytest.raises(lq.LqgDesignError, match=r"scheduler must be .* 'tcp://host:port' "
                                                 r"address \(a host and a port 1 to 65535\)"):
@@ -343,3 +347,40 @@ def test_a_silent_scheduler_is_refused_within_the_connect_timeout():
         lq.sweep(_point, GRID, scheduler="tcp://127.0.0.1:1", progress=False)
     # 5 s of retries, plus the client's start and stop on a loaded 2-core machine
     assert time.perf_counter() - t0 < 15.0
+
+
+def test_a_service_that_is_not_dask_is_refused_quietly(tmp_path):
+    # a real listener that answers like an SSH server: refused as not a Dask scheduler, and
+    # nothing else on stderr (a half-made distributed Client used to print a traceback when
+    # it was collected, seconds after the refusal); run in its own interpreter so that its
+    # exit is seen too
+    script = tmp_path / "not_dask.py"
+    script.write_text(textwrap.dedent("""
+        import socket, threading
+        import lqgdesign as lq
+
+        server = socket.socket()
+        server.bind(("127.0.0.1", 0))
+        server.listen()
+
+        def answer():
+            while True:
+                conn, _ = server.accept()
+                conn.sendall(b"SSH-2.0-OpenSSH_9.2\\r\\n" + b"x" * 64)
+
+        threading.Thread(target=answer, daemon=True).start()
+        address = f"tcp://127.0.0.1:{server.getsockname()[1]}"
+        try:
+            lq.sweep(lambda a, rng: {"x": a}, {"a": [1]}, scheduler=address,
+                     progress=False)
+        except lq.LqgDesignError as exc:
+            print(exc)
+        import gc, time
+        gc.collect()
+        time.sleep(1.0)
+    """))
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert "no Dask scheduler answered" in done.stdout
+    assert done.stderr.strip() == ""
