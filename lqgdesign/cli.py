@@ -46,6 +46,7 @@ from ._simulate import simulate, simulate_split
 from ._version import VERSION
 from .actuator import Actuator
 from .analysis._og import OG_LIMITS
+from .disturbances._wfs_noise import MAGNITUDE_RANGE
 from .errors import LqgDesignError, LqgDesignWarning, UnstableError
 from .identify import noise_variance
 from .loop import Loop
@@ -214,8 +215,7 @@ def _demo(args) -> int:
     def progress(msg):
         print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", flush=True)
 
-    if not (np.isfinite(args.duration) and args.duration > 0):
-        raise LqgDesignError(f"--duration must be finite and > 0, got {args.duration:g}")
+    _check_scenario_options(args.duration, args.magnitude)
     with _Outputs([]) as out:
         out.add(args.output, "--output", tuple(
             "." + ext for ext in FigureCanvasBase.get_supported_filetypes()))
@@ -342,11 +342,9 @@ def _simulate(args) -> int:
         out.add(args.output, "-o/--output", (".fits", ".npz"))
         if args.seed < 0:
             raise LqgDesignError(f"--seed must be an integer >= 0, got {args.seed}")
-        for name, value in (("--duration", args.duration), ("--og", args.og)):
-            if not (np.isfinite(value) and value > 0):
-                raise LqgDesignError(f"{name} must be finite and > 0, got {value:g}")
-        if not np.isfinite(args.magnitude):
-            raise LqgDesignError(f"--magnitude must be finite, got {args.magnitude:g}")
+        if not (np.isfinite(args.og) and args.og > 0):
+            raise LqgDesignError(f"--og must be finite and > 0, got {args.og:g}")
+        _check_scenario_options(args.duration, args.magnitude)
         kind, _, case = args.scenario.partition(":")
         if kind != "micado" or case not in scenarios.MICADO_CASES:
             raise LqgDesignError(f"--scenario must be micado:CASE with CASE one of "
@@ -453,6 +451,18 @@ def _read_telemetry(path, fs, delay, *, plain=(None, None)):
         if value is not None and value != have:
             raise LqgDesignError(f"{name} {value:g} disagrees with the telemetry file's {have:g}")
     return tel
+
+
+def _check_scenario_options(duration, magnitude):
+    """--duration and --magnitude of a MICADO scenario, refused in the options' names before
+    any work (the scenario would refuse them only once it is built, in its own names)."""
+    fs, longest = scenarios.MICADO_FS, scenarios.MICADO_MAX_DURATION
+    if not (np.isfinite(duration) and 2 / fs <= duration <= longest):
+        raise LqgDesignError(f"--duration must be in [{2 / fs:g}, {longest:g}] s (2 to "
+                             f"{longest * fs:.0e} frames at {fs:g} Hz), got {duration:g}")
+    lo, hi = MAGNITUDE_RANGE
+    if not (np.isfinite(magnitude) and lo <= magnitude <= hi):
+        raise LqgDesignError(f"--magnitude must be in [{lo:g}, {hi:g}], got {magnitude:g}")
 
 
 def _og_range(text):

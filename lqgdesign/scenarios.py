@@ -45,6 +45,7 @@ from .models import DisturbanceModel, Psd
 
 __all__ = ["ASTIGMATISM", "MICADO_CASES", "MICADO_DELAY", "MICADO_DIAMETER",
            "MICADO_EQUIVALENT_WIND", "MICADO_FS", "MICADO_HIGH_ORDERS", "MICADO_MAGNITUDE",
+           "MICADO_MAX_DURATION",
            "MICADO_PSF_WAVELENGTH", "MICADO_WFS_WAVELENGTH", "MICADO_WINDSHAKE_FACTOR",
            "MICADO_ZENITH", "Scenario", "micado", "micado_high_orders"]
 
@@ -54,6 +55,9 @@ MICADO_CASES = ("atm", "atm+windshake", "atm+windshake+vibrations")
 MICADO_FS = 500.0
 #: the guide-star magnitude of the MICADO study's default case
 MICADO_MAGNITUDE = 13.25
+#: longest scenario in s (1e7 frames at 500 Hz: a few hundred MB per series of two modes;
+#: longer would exhaust memory rather than fail cleanly)
+MICADO_MAX_DURATION = 20_000.0
 MICADO_DELAY = 2
 MICADO_DIAMETER = ELT_DIAMETER
 MICADO_ZENITH = 30.0
@@ -159,7 +163,8 @@ def micado(case: str = "atm+windshake+vibrations", *, magnitude=MICADO_MAGNITUDE
         Guide-star magnitude in the sensing band (see ``PyramidNoise``), finite and
         in [-5, 25]. Default 13.25.
     duration : float
-        Length of the series in s (finite, > 0); ``n_steps = round(duration * 500)``
+        Length of the series in s (finite, > 0, at most :data:`MICADO_MAX_DURATION`);
+        ``n_steps = round(duration * 500)``
         must be >= 2. Default 10.
     seed : None, int or numpy.random.Generator
         Source of the random draws: None (fresh entropy), a non-negative integer
@@ -225,7 +230,8 @@ def micado_high_orders(*, modes=MICADO_HIGH_ORDERS, magnitude=MICADO_MAGNITUDE, 
     magnitude : float
         Guide-star magnitude in the sensing band, finite and in [-5, 25]. Default 13.25.
     duration : float
-        Length of the series in s (finite, > 0, at least 2 frames). Default 10.
+        Length of the series in s (finite, > 0, at least 2 frames, at most
+        :data:`MICADO_MAX_DURATION`). Default 10.
     seed : None, int or numpy.random.Generator
         Source of the random draws (atmosphere first, then the vibrations).
     equivalent_layer : bool
@@ -270,6 +276,9 @@ def micado_high_orders(*, modes=MICADO_HIGH_ORDERS, magnitude=MICADO_MAGNITUDE, 
 
 def _n_steps(duration) -> int:
     duration = v.positive("duration", duration)
+    if duration > MICADO_MAX_DURATION:
+        raise LqgDesignError(f"duration must be at most {MICADO_MAX_DURATION:g} s "
+                             f"({MICADO_MAX_DURATION * MICADO_FS:.0e} frames), got {duration:g} s")
     n_steps = int(round(duration * MICADO_FS))
     if n_steps < 2:
         raise LqgDesignError(

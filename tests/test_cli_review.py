@@ -445,3 +445,28 @@ def test_a_glitch_is_repaired_once_for_the_design_the_report_and_analyze(tmp_pat
     # the repaired sample is the AR interpolation, not the clean value: the replayed rms
     # and the bound of the two records agree to a few percent (one sample of 2048)
     np.testing.assert_allclose(printed["spiked"], printed["clean"], rtol=0.03)
+
+
+@pytest.mark.parametrize("argv, option", [
+    (["simulate", "integrator:0.4", "--scenario", "micado:atm", "-o", "s.fits",
+      "--duration", "1e9"], "--duration"),
+    (["simulate", "integrator:0.4", "--scenario", "micado:atm", "-o", "s.fits",
+      "--duration", "0.001"], "--duration"),
+    (["simulate", "integrator:0.4", "--scenario", "micado:atm", "-o", "s.fits",
+      "--magnitude", "40"], "--magnitude"),
+    (["demo", "--duration", "1e9", "--output", "d.png"], "--duration"),
+    (["demo", "--magnitude", "nan", "--output", "d.png"], "--magnitude"),
+])
+def test_scenario_options_are_refused_in_their_names_before_the_work(argv, option, tmp_path,
+                                                                     capsys):
+    # a huge --duration asked numpy for 4 TiB (internal error, exit 1); a short one or a
+    # magnitude out of range was refused in the scenario's names (duration, magnitude)
+    code, _, err = run_cli(argv, capsys, cwd=tmp_path)
+    assert code == 2
+    assert one_line(err).startswith(f"lqgdesign: error: {option} must be in")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_scenario_longer_than_memory_allows_is_refused():
+    with pytest.raises(lq.LqgDesignError, match="duration must be at most 20000 s"):
+        lq.scenarios.micado("atm", duration=1e9)
