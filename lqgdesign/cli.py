@@ -241,8 +241,13 @@ def _design(args) -> int:
             raise LqgDesignError(f"--split must be a cut-off in Hz > 0, got {args.split:g}")
         # glitches repaired once (one warning), so that the noise check, the design and the
         # report all see the record the design sees
-        tel, outliers = identify.repair_telemetry(
-            _read_telemetry(args.telemetry, args.fs, args.delay))
+        tel = _read_telemetry(args.telemetry, args.fs, args.delay)
+        if tel.n_steps - tel.delay < tune.DESIGN_MIN_STEPS:
+            raise LqgDesignError(
+                f"telemetry {args.telemetry!r} must give at least {tune.DESIGN_MIN_STEPS} POL "
+                f"samples to design from ({tune.DESIGN_MIN_STEPS + tel.delay} frames), got "
+                f"{tel.n_steps - tel.delay}")
+        tel, outliers = identify.repair_telemetry(tel)
         modes = _modes(args.modes, tel.n_modes)
         split = _split(args.split, tel.fs)
         given = _given_noise_var(args.noise_var, tel)

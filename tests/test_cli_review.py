@@ -470,3 +470,16 @@ def test_scenario_options_are_refused_in_their_names_before_the_work(argv, optio
 def test_a_scenario_longer_than_memory_allows_is_refused():
     with pytest.raises(lq.LqgDesignError, match="duration must be at most 20000 s"):
         lq.scenarios.micado("atm", duration=1e9)
+
+
+@pytest.mark.parametrize("rows", [10, 200])
+def test_a_short_record_is_refused_with_the_designs_minimum(rows, tmp_path, capsys):
+    # 10 rows were refused by the glitch check's minimum (64), 200 by the design's (1024):
+    # one minimum, the design's, whatever the length
+    np.savetxt(tmp_path / "few.csv", np.random.default_rng(0).standard_normal((rows, 2)),
+               delimiter=",")
+    code, _, err = run_cli(["design", tmp_path / "few.csv", "--fs", "500", "--delay", "2",
+                            "-o", tmp_path / "c.fits"], capsys)
+    assert code == 2
+    assert f"at least {lq.tune.DESIGN_MIN_STEPS} POL samples" in one_line(err)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["few.csv"]

@@ -246,12 +246,13 @@ def test_design_repairs_the_issue_spike():
         assert des.outliers.shape == (6000, 1)
         assert np.flatnonzero(des.outliers).tolist() == [3000]
         assert "1 outlying POL sample(s) repaired" in des.summary()
-    # the estimated noise is the clean record's to within the repair's effect (1e-3)
-    assert des.noise_var[0] == 1.0
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        est = lq.design(clean, fs=FS, **SMALL)
-    assert est.noise_var == pytest.approx(ref.noise_var)
+        if nv is None:
+            # the issue's headline: the noise estimate was 3.7e8; repaired, it is the clean
+            # record's to within the repair's effect (one sample of 6000 without noise,
+            # about 2e-4 here; 1e-2 leaves room for other draws)
+            assert des.noise_var[0] == pytest.approx(ref.noise_var[0], rel=1e-2)
+        else:
+            assert des.noise_var[0] == 1.0
 
 
 def test_design_on_a_clean_record_is_unchanged():
