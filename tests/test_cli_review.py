@@ -33,9 +33,9 @@ REPORT_SECTIONS = ("Inputs and provenance", "POL spectrum and identified model",
 def record(n_modes, *, noise_var, seed):
     """Integrator-loop telemetry of ``n_modes`` modes (1-D arrays for one mode), each a slow
     AR(1) drift plus a 20 + 13 i Hz line. The drift's high-frequency tail (innovation 1e-3,
-    pole 0.999: about 3e-6 mas^2/Hz above fs/8) stays far under the noise floors used here
+    pole 0.99: at most 7e-6 mas^2/Hz above fs/8) stays far under the noise floors used here
     (2 noise_var / fs >= 2e-4), so the record's white floor is its noise."""
-    models = [lq.DisturbanceModel.ar([0.999], 1e-3, fs=FS)
+    models = [lq.DisturbanceModel.ar([0.99], 1e-3, fs=FS)
               + lq.DisturbanceModel.vibration(20.0 + 13.0 * i, 0.02, 1.0, fs=FS)
               for i in range(n_modes)]
     dist = models[0] if n_modes == 1 else lq.DisturbanceModel.stack(models)
@@ -88,7 +88,10 @@ def page_text(path):
 @pytest.fixture(scope="module")
 def designs(tmp_path_factory):
     """1, 2 and 5 modes: telemetry (noise 0.05), and a controller and report from ``design``
-    (one LQG mode each, the others integrators: quick; every mode appears in the report)."""
+    (one LQG mode each, the others integrators: quick; every mode appears in the report).
+    AR identification: on 2048 frames the subspace search refits unstable candidates under a
+    stability constraint (about 9 s a mode, against 0.3 to 1.5 s); the subspace route through
+    the command line is tested by tests/test_cli_commands.py."""
     folder = tmp_path_factory.mktemp("review")
     out = {}
     for n_modes, lqg in ((1, None), (2, ["1"]), (5, ["2"])):
@@ -97,7 +100,7 @@ def designs(tmp_path_factory):
                  (("tel", "fits"), ("ctrl", "fits"), ("report", "html"))}
         tel.save(paths["tel"])
         argv = ["design", paths["tel"], "-o", paths["ctrl"], "--report", paths["report"],
-                "--quick", "--jobs", "1"] + (["--modes", *lqg] if lqg else [])
+                "--quick", "--method", "ar", "--jobs", "1"] + (["--modes", *lqg] if lqg else [])
         code = main([str(a) for a in argv])
         assert code == 0
         out[n_modes] = tel, paths
@@ -352,8 +355,8 @@ def test_analyze_against_another_record_uses_that_records_noise(designs, tmp_pat
     record(1, noise_var=2.0, seed=11).save(noisy)
     record(1, noise_var=0.05, seed=12).save(quiet)
     ctrl = tmp_path / "c.fits"
-    code, _, err = run_cli(["design", noisy, "-o", ctrl, "--quick", "--jobs", "1",
-                            "--quiet"], capsys)
+    code, _, err = run_cli(["design", noisy, "-o", ctrl, "--quick", "--method", "ar",
+                            "--jobs", "1", "--quiet"], capsys)
     assert code == 0, err
     assert load(ctrl).header["NOISE1"] > 1.0
     code, out, err = run_cli(["analyze", ctrl, "--telemetry", quiet], capsys)
@@ -388,7 +391,8 @@ def test_noise_var_precedence_provenance_and_refusal(designs, tmp_path, capsys):
     # given: the design uses it, the file records it, the report and the summary say so
     ctrl, rep = tmp_path / "given.fits", tmp_path / "given.html"
     code, out, err = run_cli(["design", paths["tel"], "-o", ctrl, "--report", rep,
-                              "--noise-var", "0.04", "--quick", "--jobs", "1"], capsys)
+                              "--noise-var", "0.04", "--quick", "--method", "ar", "--jobs",
+                              "1"], capsys)
     assert code == 0, err
     assert "noise variance given with --noise-var" in out
     assert load(ctrl).header["NOISE1"] == 0.04
@@ -427,8 +431,8 @@ def test_a_glitch_is_repaired_once_for_the_design_the_report_and_analyze(tmp_pat
     tel.save(tmp_path / "clean.fits")
     spiked.save(tmp_path / "spiked.fits")
     code, _, err = run_cli(["design", tmp_path / "spiked.fits", "-o", tmp_path / "c.fits",
-                            "--report", tmp_path / "r.html", "--quick", "--jobs", "1",
-                            "--quiet"], capsys)
+                            "--report", tmp_path / "r.html", "--quick", "--method", "ar",
+                            "--jobs", "1", "--quiet"], capsys)
     assert code == 0, err
     [line] = err.strip().splitlines()
     assert line.startswith("lqgdesign: warning: telemetry POL: 1 outlying sample") \
