@@ -55,14 +55,18 @@ def atomic_write(path, write) -> None:
         raise
 
 
+def as_path(value, name: str = "path") -> str:
+    """``value`` (a str, bytes or os.PathLike) as a str path, or the error naming ``name``."""
+    try:
+        path = os.fspath(value)
+    except TypeError:
+        raise LqgDesignError(f"{name} must be a str or os.PathLike, got {value!r}") from None
+    return os.fsdecode(path) if isinstance(path, bytes) else path
+
+
 def path_kind(path, suffixes) -> tuple[str, str]:
     """``(path as str, its lower-case suffix)``, the suffix checked to be one of ``suffixes``."""
-    try:
-        path = os.fspath(path)
-    except TypeError:
-        raise LqgDesignError(f"path must be a str or os.PathLike, got {path!r}") from None
-    if isinstance(path, bytes):
-        path = os.fsdecode(path)
+    path = as_path(path)
     kind = os.path.splitext(path)[1].lower()
     if kind not in suffixes:
         raise LqgDesignError(

@@ -56,7 +56,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from . import _validate as v
-from ._files import atomic_write
+from ._files import as_path, atomic_write
 from .errors import LqgDesignError
 
 __all__ = ["SWEEP_FORMATS", "SweepError", "sweep"]
@@ -477,12 +477,7 @@ def _resume(output, points, identity):
     it holds this sweep (see the module docstring); everything before any point runs."""
     if output is None:
         return None, {}
-    try:
-        path = os.fspath(output)
-    except TypeError:
-        raise LqgDesignError(f"output must be a str or os.PathLike, got {output!r}") from None
-    if isinstance(path, bytes):
-        path = os.fsdecode(path)
+    path = as_path(output, "output")
     ext = _format(path)
     folder = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(folder):
