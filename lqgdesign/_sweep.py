@@ -292,7 +292,8 @@ def _connect(scheduler):
         else:
             return Client(scheduler, timeout=_CONNECT_TIMEOUT, set_as_default=False)
     except Exception as exc:  # noqa: BLE001 - refused, unreachable, timed out, not Dask
-        reason = " ".join(f"{type(exc).__name__}: {exc}".split())[:200]
+        text = " ".join(str(exc).split())[:200]
+        reason = f"{type(exc).__name__}: {text}" if text else type(exc).__name__
     raise LqgDesignError(f"scheduler {scheduler!r}: no Dask scheduler answered within "
                          f"{_CONNECT_TIMEOUT:g} s ({reason}); start one (dask scheduler) "
                          "or check the address")

@@ -2,6 +2,8 @@
 sweep's identity, clear errors."""
 
 import json
+import os
+import re
 import subprocess
 import sys
 import textwrap
@@ -384,3 +386,22 @@ def test_a_service_that_is_not_dask_is_refused_quietly(tmp_path):
     assert done.returncode == 0, done.stderr
     assert "no Dask scheduler answered" in done.stdout
     assert done.stderr.strip() == ""
+
+
+def test_a_server_that_never_answers_is_refused_within_the_timeout(tmp_path):
+    # an HTTP server takes the connection and waits for a request: distributed's handshake
+    # had no deadline there (it hung for minutes); the identity call has one
+    server = subprocess.Popen([sys.executable, "-m", "http.server", "0", "--bind",
+                               "127.0.0.1"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                              text=True, cwd=tmp_path,
+                              env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    try:
+        port = int(re.search(r"port (\d+)", server.stdout.readline()).group(1))
+        t0 = time.perf_counter()
+        with pytest.raises(lq.LqgDesignError, match=r"no Dask scheduler answered within 5 s "
+                                                    r"\(TimeoutError\)"):
+            lq.sweep(_point, GRID, scheduler=f"tcp://127.0.0.1:{port}", progress=False)
+        assert time.perf_counter() - t0 < 15.0       # 5 s, on a loaded 2-core machine
+    finally:
+        server.kill()
+        server.wait()
