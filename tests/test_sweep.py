@@ -4,6 +4,7 @@ sweep's identity, clear errors."""
 import json
 import os
 import re
+import socket
 import subprocess
 import sys
 import textwrap
@@ -341,12 +342,16 @@ def test_malformed_scheduler_addresses_are_refused_at_once(address):
 
 
 def test_a_silent_scheduler_is_refused_within_the_connect_timeout():
-    # nothing listens on port 1 (a privileged port no test starts); distributed alone
-    # retries for 30 s and raises OSError
+    # a port this test held and released, so that nothing listens there (rather than
+    # assuming a fixed port is free on the machine); distributed alone retries for 30 s
+    # and raises OSError
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        address = f"tcp://127.0.0.1:{probe.getsockname()[1]}"
     t0 = time.perf_counter()
-    with pytest.raises(lq.LqgDesignError, match=r"scheduler 'tcp://127.0.0.1:1': no Dask "
+    with pytest.raises(lq.LqgDesignError, match=rf"scheduler '{address}': no Dask "
                                                 r"scheduler answered within 5 s"):
-        lq.sweep(_point, GRID, scheduler="tcp://127.0.0.1:1", progress=False)
+        lq.sweep(_point, GRID, scheduler=address, progress=False)
     # 5 s of retries, plus the client's start and stop on a loaded 2-core machine
     assert time.perf_counter() - t0 < 15.0
 
