@@ -157,12 +157,24 @@ def stable_least_squares(X, Y, *, A_raw=None,
 
 
 def _refit(XV, Vi, base, r, k):
-    """``min ||base + XV B Vi||_F^2`` subject to ``||B||_2 <= r`` (``B`` is k x k)."""
+    """``min ||base + XV B Vi||_F^2`` subject to ``||B||_2 <= r`` (``B`` is k x k).
+
+    Solved as the equivalent k x k program: with the thin QR factorisations
+    ``XV = Q_1 R_1`` and ``Vi^T = Q_2 R_2``, ``XV B Vi = Q_1 R_1 B R_2^T Q_2^T``, so
+    ``||base + XV B Vi||_F^2 = ||G + R_1 B R_2^T||_F^2 + ||base||_F^2 - ||G||_F^2`` with
+    ``G = Q_1^T base Q_2`` (the part of ``base`` outside the ranges of ``Q_1`` and ``Q_2``
+    does not depend on ``B``). The same minimiser, from a program of k^2 residuals
+    instead of n_rows x n (on 1 kHz records at order 50 the full program took seconds).
+    """
     import cvxpy as cp  # on first use: importing cvxpy takes about a second
 
+    Q1, R1 = np.linalg.qr(XV)
+    Q2, R2 = np.linalg.qr(Vi.T)
+    G = Q1.T @ base @ Q2
     B = cp.Variable((k, k))
     lmi = cp.bmat([[r * np.eye(k), B], [B.T, r * np.eye(k)]])
-    prob = cp.Problem(cp.Minimize(cp.sum_squares(base + XV @ B @ Vi)), [(lmi + lmi.T) / 2 >> 0])
+    prob = cp.Problem(cp.Minimize(cp.sum_squares(G + R1 @ B @ R2.T)),
+                      [(lmi + lmi.T) / 2 >> 0])
     try:
         prob.solve(solver=cp.CLARABEL)
     except cp.error.SolverError as exc:
