@@ -15,10 +15,11 @@ from ._integrator import integrator
 from ._lqg import KalmanPredictor, kalman_predictor, lqg, lqg_from_predictor
 from ._rtc import from_rtc_form, to_rtc_form
 from ._split import SplitFilter, split_filter, split_rtc_form, with_split
+from ._transfer import transfer_state
 
 __all__ = [
     "CONTROLLER_FORMAT", "CONTROLLER_FORMAT_VERSION", "CONTROLLER_SUFFIXES", "ControllerFile",
     "KalmanPredictor", "SplitFilter", "controller_matrices", "from_rtc_form", "hybrid",
     "integrator", "is_decoupled", "kalman_predictor", "load", "lqg", "lqg_from_predictor",
-    "save", "split_filter", "split_rtc_form", "to_rtc_form", "with_split",
+    "save", "split_filter", "split_rtc_form", "to_rtc_form", "transfer_state", "with_split",
 ]
