@@ -170,24 +170,50 @@ def _check(pol, fs, horizon, order=None, weighting="cva"):
 def _lq(y, i):
     """Lower-triangular ``L`` of ``[Y_p; Y_f] / sqrt(j) = L Q^T``, shape (2 i m, 2 i m).
 
-    ``L`` is the Cholesky factor of the sample covariance ``H^T H / j`` of the
-    Hankel rows (the same ``L`` as the LQ factorisation, in exact arithmetic),
-    formed with one BLAS-3 product: about ten times faster than a QR of the
-    ``j x 2 i m`` matrix. Squaring the condition number is harmless here, since POL
-    data always hold white measurement noise, which bounds it by
-    (signal power / noise floor); if the factorisation fails nonetheless the QR
-    route is taken.
+    ``L`` is the Cholesky factor of the sample covariance ``G / j`` of the Hankel rows
+    (the same ``L`` as the LQ factorisation, in exact arithmetic), with ``G = H^T H`` formed
+    by :func:`_hankel_gram` in ``O(j i m^2 + i^2 m^2)`` operations instead of the
+    ``O(j i^2 m^2)`` of the product. Squaring the condition number is harmless here, since
+    POL data always hold white measurement noise, which bounds it by (signal power / noise
+    floor); if the factorisation fails nonetheless the QR route is taken.
     """
     n_steps, m = y.shape
     j = n_steps - 2 * i + 1
-    H = sliding_window_view(y, 2 * i, axis=0)          # (j, m, 2i): H[t, :, s] = y_{t+s}
-    H = H.transpose(0, 2, 1).reshape(j, 2 * i * m)     # row t: [y_t, .., y_{t+2i-1}]
     try:
-        return np.linalg.cholesky(H.T @ H / j)
+        return np.linalg.cholesky(_hankel_gram(y, i) / j)
     except np.linalg.LinAlgError:
+        H = sliding_window_view(y, 2 * i, axis=0)          # (j, m, 2i): H[t, :, s] = y_{t+s}
+        H = H.transpose(0, 2, 1).reshape(j, 2 * i * m)     # row t: [y_t, .., y_{t+2i-1}]
         R = np.linalg.qr(H, mode="r")                  # (2 i m, 2 i m)
         sign = np.where(np.diag(R) < 0, -1.0, 1.0)     # so that diag(L) >= 0
         return (sign[:, None] * R).T / np.sqrt(j)
+
+
+def _hankel_gram(y, i):
+    """``G = H^T H`` of the block Hankel matrix ``H`` whose row ``t`` is
+    ``[y_t, .., y_{t+2i-1}]`` (``j = n_steps - 2 i + 1`` rows), shape (2 i m, 2 i m).
+
+    Block ``(s, u)`` is ``G_su = sum_{t=0}^{j-1} y_{t+s} y_{t+u}^T``: a window of ``j``
+    samples shifted by one from block ``(s - 1, u - 1)``, so
+    ``G_su = G_{s-1,u-1} + y_{s-1+j} y_{u-1+j}^T - y_{s-1} y_{u-1}^T``. The first block row is
+    one product of ``y_0 .. y_{j-1}`` with the Hankel matrix; the others follow by that
+    recursion (rounding grows like ``s`` ulps of ``max |y|^2``, far below the
+    ``j`` times larger entries).
+    """
+    n_steps, m = y.shape
+    n2 = 2 * i
+    j = n_steps - n2 + 1
+    H = sliding_window_view(y, n2, axis=0).transpose(0, 2, 1).reshape(j, n2 * m)
+    G = np.empty((n2, m, n2, m))
+    G[0] = (y[:j].T @ H).reshape(m, n2, m)
+    z_in = y[j:j + n2 - 1].reshape(-1)               # samples entering the window
+    z_out = y[:n2 - 1].reshape(-1)                   # samples leaving it
+    D = (np.outer(z_in, z_in) - np.outer(z_out, z_out)).reshape(n2 - 1, m, n2 - 1, m)
+    for s in range(1, n2):
+        G[s, :, 1:] = G[s - 1, :, :-1] + D[s - 1]
+        G[s, :, 0] = G[0, :, s].T
+    G = G.reshape(n2 * m, n2 * m)
+    return (G + G.T) / 2
 
 
 def _weighted_svd(L, i, m, weighting):
