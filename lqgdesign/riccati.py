@@ -161,13 +161,18 @@ def _stable(A, C, K) -> bool:
     return bool(np.all(np.isfinite(K)) and np.max(np.abs(np.linalg.eigvals(A - K @ C))) < 1.0)
 
 
-def _sda(A, C, Q, R, S, max_iter: int = 200, tol: float = 1e-15) -> np.ndarray:
+def _sda(A, C, Q, R, S, max_iter: int = 64, tol: float = 1e-15) -> np.ndarray:
     """Structured doubling algorithm on the dual control-form DARE.
 
     The cross term is removed first: ``Ab = A - S R^{-1} C``, ``Qb = Q - S R^{-1} S^T``.
     With ``A0 = Ab^T``, ``G0 = C^T R^{-1} C``, ``H0 = Qb`` it iterates
     ``A+ = A W^{-1} A``, ``G+ = G + A W^{-1} G A^T``, ``H+ = H + A^T H W^{-1} A``,
-    ``W = I + G H``; ``H`` converges quadratically to ``P``.
+    ``W = I + G H``; ``H`` converges quadratically to ``P``. Iteration k covers ``2^k``
+    steps of the Riccati recursion, with an error of order ``rho^(2^k)`` (``rho`` the
+    spectral radius of the closed-loop predictor), so 64 iterations reach rounding level
+    for any ``rho`` below 1 in double precision (``(1 - 2^-53)^(2^64) ~ e^-2048``): more
+    only repeat a stalled iteration (the near-singular equations of the noise removal did
+    200).
     """
     SRi = np.linalg.solve(R.T, S.T).T
     Ak = (A - SRi @ C).T
