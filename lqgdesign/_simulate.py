@@ -17,6 +17,12 @@ An unstable linear loop is simulated as it is (its signals diverge, to inf if
 long enough) with an :class:`~lqgdesign.errors.UnstableLoopWarning` (a ``RuntimeWarning``); a
 frame-by-frame run (time-varying OG, saturation, CLOSE) that overflows gets one such warning
 naming the frame.
+
+With a supervisor (``simulate(..., supervisor=sup)``, the object of
+``lqgdesign.tune.Supervisor``), the loop runs frame by frame and the running controller
+changes during the run; see :func:`simulate` for the timing, and
+:mod:`lqgdesign.controllers._transfer` for the shadow run of a controller before it takes
+over.
 """
 
 from __future__ import annotations
@@ -31,11 +37,17 @@ from ._linsim import lsim
 from .analysis._closed_loop import closed_loop_matrices
 from .analysis._split import _actuated
 from .controllers._base import as_statespace, controller_matrices
+from .controllers._transfer import shadow_matrices
 from .errors import LqgDesignError, UnstableLoopWarning
 from .loop import Loop, require_loop
 from .probes import SineProbe
 
 __all__ = ["SimulationResult", "SplitSimulationResult", "simulate", "simulate_split"]
+
+#: seconds between two calls of a supervisor's ``observe`` (the newest frames since the last)
+OBSERVE_PERIOD = 0.1
+#: longest ``trigger`` and ``reason`` kept in :attr:`SimulationResult.updates`
+_TRIGGER_LEN, _REASON_LEN = 9, 200
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,6 +67,14 @@ class SimulationResult:
     gains : array or None
         The integrator gain of each frame when ``simulate(..., adapt=...)`` adapted it
         (shaped like ``d``); None otherwise.
+    updates : read-only structured array or None
+        With ``simulate(..., supervisor=...)``, one row per call of the supervisor's
+        ``update`` (dtype :func:`updates_dtype`): ``time`` (s, the end of the window
+        it was given), ``applied`` (s, the start of the frame from which the new controller
+        ran the loop; NaN if it was not accepted or the run ended first), ``accepted``,
+        ``trigger``, ``reason``, and per mode ``order``, ``fudge``, ``og_est``,
+        ``predicted`` (as the update gave them; -1 and NaN where it gave none). None
+        without a supervisor.
     """
 
     residual: np.ndarray
@@ -62,6 +82,7 @@ class SimulationResult:
     measurement: np.ndarray
     fs: float
     gains: np.ndarray | None = None
+    updates: np.ndarray | None = None
 
     def rms(self) -> np.ndarray:
         """Residual rms per mode (over the whole run)."""
@@ -75,8 +96,18 @@ def _rms(series) -> np.ndarray:
         return np.sqrt(np.mean(x**2, axis=0))
 
 
+def updates_dtype(n_modes: int) -> np.dtype:
+    """The dtype of :attr:`SimulationResult.updates` for ``n_modes`` modes."""
+    sub = (int(n_modes),)
+    return np.dtype([("time", "f8"), ("applied", "f8"), ("accepted", "?"),
+                     ("trigger", f"U{_TRIGGER_LEN}"), ("reason", f"U{_REASON_LEN}"),
+                     ("order", "i8", sub), ("fudge", "f8", sub), ("og_est", "f8", sub),
+                     ("predicted", "f8", sub)])
+
+
 def simulate(controller, d, loop: Loop, noise_var=0.0, *, noise=None, seed=None,
-             og=None, saturation=None, probe=None, adapt=None) -> SimulationResult:
+             og=None, saturation=None, probe=None, adapt=None,
+             supervisor=None) -> SimulationResult:
     """Run the closed loop of ``controller`` on the disturbance series ``d``.
 
     Parameters
@@ -107,6 +138,37 @@ def simulate(controller, d, loop: Loop, noise_var=0.0, *, noise=None, seed=None,
         object with ``start(gains, loop, leak)`` (the controller's initial gains and leaks
         per mode, and ``loop``) returning a state with ``step(y) -> gains`` is accepted
         (the simulator comes before the tuning stage, so it does not import ``Close``).
+    supervisor : lqgdesign.tune.Supervisor, optional
+        Re-designs the controller during the run (see below); the result's ``updates``
+        lists its updates. Any object with the attributes ``interval``, ``window``
+        (> 0) and ``latency`` (>= 0), in seconds, ``probe`` (a ``SineProbe`` or None)
+        and the methods ``observe(telemetry) -> bool`` and
+        ``update(telemetry, controller, valid=None)`` returning an object like
+        ``lqgdesign.tune.Update`` is accepted (the simulator comes before the tuning
+        stage). Not with ``adapt`` nor ``probe``: the supervisor's probe runs.
+
+    Notes
+    -----
+    With a supervisor the loop runs frame by frame, starting with ``controller``.
+    Frame ``k`` ends at ``t = (k + 1) / fs``; at the end of a frame, in this order:
+
+    1. a controller in shadow advances (fed ``y_k`` and ``u_k - s_k``, the applied command
+       without the probe) and, ``latency`` after its update, takes over from the next
+       frame on, with its shadow state;
+    2. every ``OBSERVE_PERIOD`` (0.1 s) ``supervisor.observe`` is given the
+       ``Telemetry`` of the frames since its last call (``og_est`` 1);
+    3. ``supervisor.update(window, running, valid=None)`` is called with the
+       ``Telemetry`` of the last ``window`` seconds (the commands include the probe;
+       ``og_est`` 1) and the controller running the loop: first at ``t = window``, then
+       ``interval`` after the previous update, or as soon as ``observe`` returned True
+       (with at least ``window`` recorded); the schedule restarts from every update.
+       The supervisor is busy for ``latency`` after an update: one falling due meanwhile
+       is made when it ends. An accepted update's controller starts from its ``state``
+       (its state at the next frame, :func:`lqgdesign.controllers.transfer_state`) and
+       runs in shadow for ``latency`` (rounded to frames); with ``latency`` 0 it takes
+       over at the next frame. Its ``probe`` replaces the running one from the next
+       frame on (a ``SineProbe``'s phase is referred to frame 0 of the run, so it stays
+       continuous); before the first update the supervisor's ``probe`` runs.
 
     Examples
     --------
@@ -148,8 +210,15 @@ def simulate(controller, d, loop: Loop, noise_var=0.0, *, noise=None, seed=None,
             raise LqgDesignError(f"probe must have {n_steps} samples like d, got {s.shape[0]}")
 
     og_t = og_series if og_series is not None else np.broadcast_to(loop.og_vector(m), d.shape)
-    gains = None
-    if adapt is not None:
+    gains = updates = None
+    if supervisor is not None:
+        if adapt is not None or probe is not None:
+            raise LqgDesignError(
+                "supervisor runs its own controllers and probe: give neither adapt nor probe "
+                "with it (the probe goes to the supervisor, e.g. Supervisor(probe=...))")
+        r, u, y, updates = _supervised(controller, supervisor, loop, d, w, og_t, sat)
+        _warn_if_diverged(r)
+    elif adapt is not None:
         if not hasattr(adapt, "start"):
             raise LqgDesignError(f"adapt must be a lqgdesign.tune.Close, got {adapt!r}")
         leak, g0 = _integrator_parts(mats)
@@ -173,7 +242,7 @@ def simulate(controller, d, loop: Loop, noise_var=0.0, *, noise=None, seed=None,
         _warn_if_diverged(r)
     shape = (lambda a: a[:, 0].copy()) if one_d else (lambda a: np.ascontiguousarray(a))
     return SimulationResult(shape(r), shape(u), shape(y), loop.fs,
-                            None if gains is None else shape(gains))
+                            None if gains is None else shape(gains), updates)
 
 
 @dataclass(frozen=True, eq=False)
@@ -336,6 +405,150 @@ def _step_by_step(mats, delay, d, w, og_t, sat, s):
         u_hist[k + delay] = uk
         r[k] = d[k] - u_hist[k + delay - 1]
     return r, u, y
+
+
+def _supervisor_times(supervisor, fs, delay):
+    """``(interval, window, latency, observe)`` of a supervisor in frames, checked."""
+    missing = [a for a in ("interval", "window", "latency", "update", "observe")
+               if not hasattr(supervisor, a)]
+    if missing:
+        raise LqgDesignError(
+            f"supervisor must be a lqgdesign.tune.Supervisor (interval, window, latency, "
+            f"update, observe), got {type(supervisor).__name__} without {', '.join(missing)}")
+    frames = {}
+    for name in ("interval", "window", "latency"):
+        value = v.positive(f"supervisor.{name}", getattr(supervisor, name),
+                           allow_zero=name == "latency")
+        frames[name] = int(round(value * fs))
+    if frames["window"] <= delay:
+        raise LqgDesignError(
+            f"supervisor.window must span more than delay = {delay} frames at {fs:g} Hz, got "
+            f"{supervisor.window!r} s")
+    # every call of observe gets more than delay frames (a Telemetry needs them)
+    observe = max(int(round(OBSERVE_PERIOD * fs)), delay + 1)
+    return max(frames["interval"], 1), frames["window"], frames["latency"], observe
+
+
+def _probe_series(probe, n_steps, fs, m, what):
+    """A probe's samples over the whole run (frame 0 on), or None for no probe."""
+    if probe is None:
+        return None
+    if not isinstance(probe, SineProbe):
+        raise LqgDesignError(f"{what} must be a lqgdesign.SineProbe or None, got "
+                             f"{type(probe).__name__}")
+    return probe.series(n_steps, fs=fs, n_modes=m)
+
+
+def _per_mode_field(value, m, dtype, fill):
+    """An update's per-mode field as a (m,) array (``fill`` where it gave none)."""
+    if value is None:
+        return np.full(m, fill, dtype=dtype)
+    arr = np.asarray(value, dtype=float).reshape(-1)
+    if arr.size not in (1, m):
+        raise LqgDesignError(f"supervisor.update gave {arr.size} values per mode field, "
+                             f"the loop has {m} mode(s)")
+    arr = np.broadcast_to(arr, (m,))
+    if np.dtype(dtype).kind == "i":
+        return np.where(np.isfinite(arr), arr, fill).astype(dtype)
+    return arr.astype(dtype)
+
+
+def _accepted_controller(update, fs, m):
+    """The matrices, shadow matrices and initial state of an accepted update, checked."""
+    try:
+        mats = controller_matrices(update.controller, fs=fs, n_modes=m)
+    except LqgDesignError as exc:
+        raise LqgDesignError(f"supervisor.update accepted a controller the loop cannot run: "
+                             f"{exc}") from None
+    n = mats[0].shape[0]
+    state = np.zeros(n) if update.state is None else np.asarray(update.state, dtype=float)
+    if state.shape != (n,) or not np.all(np.isfinite(state)):
+        raise LqgDesignError(f"supervisor.update's state must be a finite ({n},) array (the "
+                             f"controller's states), got shape {state.shape}")
+    return mats, shadow_matrices(update.controller)[:3], state
+
+
+@np.errstate(over="ignore", invalid="ignore")
+def _supervised(controller, supervisor, loop, d, w, og_t, sat):
+    """The loop frame by frame under a supervisor (see :func:`simulate`'s Notes).
+
+    Returns ``(r, u, y, updates)``; a diverging loop overflows quietly (the caller warns
+    once) and the supervisor is no longer called once the record holds an overflow.
+    """
+    from .telemetry import Telemetry  # not at the top: telemetry imports the simulator
+
+    n_steps, m = d.shape
+    fs, delay = loop.fs, loop.delay
+    interval, window, latency, n_obs = _supervisor_times(supervisor, fs, delay)
+    s = _probe_series(getattr(supervisor, "probe", None), n_steps, fs, m, "supervisor.probe")
+    s = np.zeros((n_steps, m)) if s is None else s.copy()
+    A, B, C, D = controller_matrices(controller, fs=fs, n_modes=m)
+    n = A.shape[0]
+    step = np.block([[C, D], [A, B]])          # [u_own; x_{k+1}] = step @ [x_k; y_k]
+    x = np.zeros(n)
+    running = controller
+    shadow = None                              # (controller, mats, shadow step, state, frame)
+    d_seen = np.vstack([np.zeros((delay - 1, m)), d])   # d_seen[k] = d_{k-delay+1}
+    u_hist = np.zeros((n_steps + delay, m))    # applied commands, u_hist[k + delay] = u_k
+    r, u, y = (np.empty((n_steps, m)) for _ in range(3))
+    rows = []
+    due_at, busy_until, drift, sane = window, 0, False, True
+
+    def telemetry(first, last):
+        return Telemetry(y[first:last], u[first:last], fs=fs, delay=delay)
+
+    for k in range(n_steps):
+        y[k] = og_t[k] * (d_seen[k] - u_hist[k]) + w[k]
+        out = step @ np.concatenate([x, y[k]])
+        x = out[m:]
+        uk = out[:m] + s[k]
+        if sat is not None:
+            uk = np.clip(uk, -sat, sat)
+        u[k] = uk
+        u_hist[k + delay] = uk
+        r[k] = d[k] - u_hist[k + delay - 1]
+        end = k + 1                            # frames recorded; the next frame's index
+        if shadow is not None:
+            new, mats, shadow_step, xs, takeover, row = shadow
+            xs = shadow_step @ np.concatenate([xs, y[k], uk - s[k]])
+            shadow = (new, mats, shadow_step, xs, takeover, row)
+            if end == takeover:
+                A, B, C, D = mats
+                step, x, running, shadow = np.block([[C, D], [A, B]]), xs, new, None
+                rows[row]["applied"] = end / fs
+        if not sane:
+            continue
+        if not (np.all(np.isfinite(y[k])) and np.all(np.isfinite(uk))):
+            sane = False                      # a diverged record: nothing left to supervise
+            continue
+        if end % n_obs == 0:
+            drift = bool(supervisor.observe(telemetry(end - n_obs, end))) or drift
+        if end < window or end < busy_until or not (drift or end >= due_at):
+            continue
+        upd = supervisor.update(telemetry(end - window, end), running, valid=None)
+        drift, due_at, busy_until = False, end + interval, end + latency
+        accepted = bool(upd.accepted)
+        rows.append({"time": end / fs, "applied": np.nan, "accepted": accepted,
+                     "trigger": str(getattr(upd, "trigger", ""))[:_TRIGGER_LEN],
+                     "reason": " ".join(str(getattr(upd, "reason", "")).split())[:_REASON_LEN],
+                     **{f: _per_mode_field(getattr(upd, f, None), m, t, fill) for f, t, fill
+                        in (("order", "i8", -1), ("fudge", "f8", np.nan),
+                            ("og_est", "f8", np.nan), ("predicted", "f8", np.nan))}})
+        new_probe = _probe_series(getattr(upd, "probe", None), n_steps, fs, m,
+                                  "supervisor.update's probe")
+        s[end:] = 0.0 if new_probe is None else new_probe[end:]
+        if accepted:
+            mats, (A_o, B_y, B_u), xs = _accepted_controller(upd, fs, m)
+            shadow = (upd.controller, mats, np.hstack([A_o, B_y, B_u]), xs, end + latency,
+                      len(rows) - 1)
+            if latency == 0:                   # takes over at the next frame, as delivered
+                A, B, C, D = mats
+                step, x, running, shadow = np.block([[C, D], [A, B]]), xs, upd.controller, None
+                rows[-1]["applied"] = end / fs
+    table = np.array([tuple(row[f] for f in updates_dtype(m).names) for row in rows],
+                     dtype=updates_dtype(m))
+    table.setflags(write=False)
+    return r, u, y, table
 
 
 def _integrator_parts(mats):
