@@ -27,12 +27,22 @@ from ._hybrid import HYBRID_GAIN_GRID, HYBRID_LEAK, HybridDesign, design_hybrid
 from ._integrator import ROBUST_GRID_POINTS, IntegratorTuning, tune_integrator
 from ._probe import ProbeDesign, design_probe
 from ._robust import CHECK_POINTS, OPT_POINTS, RobustLqg, robust_lqg
+from ._supervisor import (
+    DRIFT_DOF_FACTOR,
+    DRIFT_RATE,
+    DRIFT_SPAN,
+    OG_MAX_REL_STD,
+    PROBE_COST,
+    Supervisor,
+    Update,
+)
 
 __all__ = [
     "CANDIDATE_DTYPE", "CHECK_POINTS", "COARSE_FUDGES", "COARSE_ORDERS", "Close",
-    "DESIGN_HOLDOUT", "DESIGN_METHODS", "DESIGN_MIN_STEPS", "Design", "HORIZON_TIMES",
-    "HYBRID_GAIN_GRID", "HYBRID_LEAK", "HybridDesign", "IntegratorTuning", "OPT_POINTS",
-    "PILOT_ORDER", "ProbeDesign", "ROBUST_GRID_POINTS", "ROBUST_SCORE_POINTS", "RobustLqg",
-    "best_integrator_gain", "design", "design_hybrid", "design_probe", "robust_lqg",
+    "DESIGN_HOLDOUT", "DESIGN_METHODS", "DESIGN_MIN_STEPS", "DRIFT_DOF_FACTOR", "DRIFT_RATE",
+    "DRIFT_SPAN", "Design", "HORIZON_TIMES", "HYBRID_GAIN_GRID", "HYBRID_LEAK", "HybridDesign",
+    "IntegratorTuning", "OG_MAX_REL_STD", "OPT_POINTS", "PILOT_ORDER", "PROBE_COST",
+    "ProbeDesign", "ROBUST_GRID_POINTS", "ROBUST_SCORE_POINTS", "RobustLqg", "Supervisor",
+    "Update", "best_integrator_gain", "design", "design_hybrid", "design_probe", "robust_lqg",
     "tune_integrator",
 ]

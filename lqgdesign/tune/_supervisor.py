@@ -1,0 +1,648 @@
+"""The supervisor of a running loop: telemetry window -> POL -> per-mode re-design -> guard.
+
+One :class:`Supervisor` serves a simulation (``lqgdesign.simulate(..., supervisor=)``) and a
+real RTC's supervision computer: every ``interval`` seconds it is handed the last ``window``
+seconds of telemetry and the running controller (:meth:`Supervisor.update`), and between
+updates the newest frames (:meth:`Supervisor.observe`, which says when an early update is
+due). An update
+
+1. checks the window: the first one fixes the loop's rate and delay, a later one at another
+   rate, delay or number of modes is refused; a window with lost frames (``valid``) is
+   skipped; glitches are repaired (:func:`lqgdesign.identify.find_outliers`, as
+   :func:`design` does) and counted in the reason;
+2. with a probe running, estimates the optical-gain mismatch ``og`` on the window
+   (:func:`lqgdesign.identify.optical_gain`) and takes that window's estimate as ``og_est``
+   (no smoothing: the windows already overlap, and a smoothed estimate would lag an og
+   that drifts; an estimate whose standard error exceeds :data:`OG_MAX_REL_STD` of it is
+   not used);
+3. reconstructs the POL ``p_k = y_k / og_est + u_{k-delay}`` and designs each mode on its
+   own (:func:`design`, warm-started from that mode's previous design when ``design``
+   takes ``previous=``), so that the controller stays decoupled;
+4. assembles the block-diagonal controller and scales its input by ``1 / og_est``: the
+   design works in the POL's og-corrected units, where the measurement is
+   ``y' = y / og_est = (og / og_est) (d - u) + w / og_est``, so the controller of the real
+   measurement is ``C(z) diag(1 / og_est)``. This is exactly the LQG built with
+   ``og_model = og_est`` on the measurement noise ``og_est^2 noise_var_pol``
+   (``B = K G``, ``G = diag(1 / og_model)`` in :func:`lqgdesign.lqg`);
+5. guards: both controllers are replayed on the same window's POL
+   (:func:`lqgdesign.analysis.replay_variance`, the running one with its input scaled by
+   ``og_est`` into the POL's units) and scored on the design's held-out part; the new one
+   is accepted only if ``sum(new) < (1 - margin) sum(running)`` and, with ``og_range``,
+   only if every mode's loop is stable for ``og / og_est`` over ``og_range``
+   (:func:`lqgdesign.analysis.margins`);
+6. gives the new controller's initial state for a bumpless swap
+   (:func:`lqgdesign.controllers.transfer_state`, when the toolbox has it).
+
+The drift statistic of :meth:`Supervisor.observe`
+--------------------------------------------------
+After each update the controller that runs next is replayed on the window's POL. Since the
+controller is linear and the loop equation is ``y' = p - u`` (shifted), the replay gives
+exactly the measurement ``y' = y / og_est`` that controller would have produced on that
+window: its mean square ``sigma^2`` (per mode, from the second quarter of the window on,
+so that the replay's start-up is left out) is the prediction, and its autocorrelation
+``rho_j`` the correlation of ``y'``. The statistic over the last ``N`` frames
+(``drift_span`` seconds, 0.5 s by default) is
+
+    S_i = (1 / N) sum_{last N frames} y'_{k,i}^2 / sigma_i^2,
+
+a ratio of two mean squares of correlated Gaussian series. Each is approximated as a
+chi-square over its effective degrees of freedom,
+``nu(N) = N / (1 + 2 sum_{j=1}^{L} (1 - j / N) rho_j^2)`` (``L = 2 N`` lags, the
+variance of a mean square of a Gaussian series), so ``S_i`` follows an ``F(nu(N), nu(n_ref))``
+law under no change (``n_ref`` the replayed frames that give ``sigma^2``, which makes the
+threshold account for the prediction's own scatter). One window's sample autocorrelation
+misses much of the slow residual's correlation (on the MICADO case the degrees of freedom
+of a stationary hour came out at 0.5 to 1 times the window's estimate), so both are divided
+by :data:`DRIFT_DOF_FACTOR` (3). ``observe`` fires when ``S_i > F^{-1}(1 - alpha)`` for any
+mode, with the per-test level ``alpha = drift_rate T_chunk / (3600 n_modes)``
+(``T_chunk`` the chunk's duration): by the union bound the false alarms on a stationary
+record stay below ``drift_rate`` per hour (tests of overlapping spans are positively
+correlated, which makes the bound loose). After an update, no test runs until a full span
+of frames recorded under the controller of the prediction has been seen (``latency +
+drift_span`` s after an accepted update); after it fires, none until the next update.
+
+Measured on the MICADO case (tip and tilt, magnitude 13.25; the first update from 6 s
+of integrator telemetry with a 12-candidate search, then the accepted LQG run on the same
+stationary night and observed in 0.1 s chunks, ``drift_rate`` 1 per hour): no false alarm
+in 10 min and in one hour (two seeds); a 118 Hz line (damping 0.001) switched on within a
+frame is detected 0.1 s after its onset at 2 mas rms (the residual is 4 mas rms), 0.5 s at
+1 mas, and not within 20 s at 0.5 mas.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+import time
+import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import control
+import numpy as np
+import scipy.stats
+
+from .. import _validate as v
+from .. import controllers as _controllers
+from .._linsim import lsim
+from ..analysis import margins, replay_variance
+from ..analysis._closed_loop import closed_loop_matrices
+from ..controllers import controller_matrices, hybrid
+from ..controllers._base import as_statespace
+from ..errors import LqgDesignError, LqgDesignWarning
+from ..identify import optical_gain
+from ..loop import Loop
+from ..models import DisturbanceModel
+from ..probes import SineProbe
+from ..telemetry import Telemetry
+from ._design import DESIGN_HOLDOUT, DESIGN_MIN_STEPS, Design, _input, _noise_var, design
+from ._hybrid import HybridDesign
+from ._probe import design_probe
+from ._robust import check_og_range
+
+__all__ = ["DRIFT_DOF_FACTOR", "DRIFT_RATE", "DRIFT_SPAN", "OG_MAX_REL_STD", "PROBE_COST",
+           "Supervisor", "Update"]
+
+#: target rate of false drift alarms on a stationary record, per hour (``drift_rate``)
+DRIFT_RATE = 1.0
+#: seconds of measurements the drift statistic averages (``drift_span``)
+DRIFT_SPAN = 0.5
+#: the drift statistic's degrees of freedom estimated on the window are divided by this
+DRIFT_DOF_FACTOR = 3.0
+#: an og estimate whose standard error exceeds this fraction of it is not used
+OG_MAX_REL_STD = 0.25
+#: largest fraction of the residual variance a ``probe="auto"`` probe costs, per mode
+PROBE_COST = 0.01
+#: the precision at which :func:`design_probe` picks the frequency (the amplitude is then
+#: rescaled to :data:`PROBE_COST`; the frequency does not depend on the precision)
+_PROBE_PRECISION = 0.1
+#: the options of :func:`design` a Supervisor may pass on (``design_options``)
+_DESIGN_OPTIONS = ("orders", "fudges", "method", "refine", "holdout", "fine", "og_range")
+#: the errors of a data fault inside an update: recorded, never raised
+_FAULTS = (LqgDesignError, np.linalg.LinAlgError, ArithmeticError)
+
+TRIGGERS = ("first", "scheduled", "drift")
+
+
+def _takes(func, name) -> bool:
+    """Whether ``func`` accepts the keyword ``name`` (the warm start and the probe of the
+    bumpless transfer are used as soon as the toolbox has them)."""
+    try:
+        return name in inspect.signature(func).parameters
+    except (TypeError, ValueError):
+        return False
+
+
+@dataclass(frozen=True, eq=False)
+class Update:
+    """Result of :meth:`Supervisor.update`.
+
+    Attributes
+    ----------
+    controller : control.StateSpace or None
+        The new controller, from the measurement ``y`` to ``u`` (its input scaled by
+        ``1 / og_est``), when ``accepted``; None otherwise.
+    state : (n_states,) array or None
+        Its state at the frame after the window's last one, for a bumpless swap
+        (:func:`lqgdesign.controllers.transfer_state`); None when not accepted or when the
+        toolbox has no ``transfer_state``.
+    accepted : bool
+        Whether the new controller should replace the running one.
+    trigger : str
+        ``"first"`` (the supervisor's first update), ``"drift"`` (the first update after
+        :meth:`Supervisor.observe` returned True) or ``"scheduled"``.
+    reason : str
+        One line: why it was accepted or refused (scores, margin, og estimate, repaired
+        glitches, the fault that made it skip the window).
+    design : Design, HybridDesign or None
+        The re-design, in the POL's og-corrected units (its controllers take ``y / og_est``):
+        the :class:`Design` of a one-mode loop, a :class:`HybridDesign` whose every mode is
+        under LQG for several modes; None when no design was made.
+    og_est : (n_modes,) array
+        The optical-gain estimate the POL was reconstructed with (and the new controller
+        scaled by).
+    probe : SineProbe or None
+        The probe the loop must run from now on.
+    order : (n_modes,) int array
+        The order of each mode's new design (0 when none was made).
+    fudge : (n_modes,) array
+        The fudge factor of each mode's new design (NaN when none was made).
+    predicted : (n_modes,) array
+        Predicted residual variance of the controller that runs after this update (the new
+        one if accepted, else the running one): its held-out replay score on the window;
+        NaN when unknown (a skipped window).
+    """
+
+    controller: control.StateSpace | None
+    state: np.ndarray | None
+    accepted: bool
+    trigger: str
+    reason: str
+    design: Design | HybridDesign | None
+    og_est: np.ndarray
+    probe: SineProbe | None
+    order: np.ndarray
+    fudge: np.ndarray
+    predicted: np.ndarray
+
+
+class Supervisor:
+    """Keeps a loop's controller at the bound while the disturbance and the optical gain
+    change (see the module docstring for what an update does and the drift statistic).
+
+    Parameters
+    ----------
+    interval : float
+        Seconds between scheduled updates (> 0), read by the caller (the simulator).
+    window : float
+        Seconds of telemetry each update designs from (> 0; at the loop rate, at least
+        ``DESIGN_MIN_STEPS + delay`` frames, checked at the first update).
+    latency : float
+        Seconds from an accepted update to the swap (>= 0; the computing time), read by the
+        caller; the drift statistic waits for it.
+    og_range : (float, float), optional
+        A new controller is accepted only if every mode's loop is stable for a true
+        mismatch ``og / og_est`` anywhere in it (``1e-3 <= lo < 1 < hi <= 1e3`` is not
+        required: ``lo < hi`` within the og limits).
+    probe : None, SineProbe or "auto"
+        None: no probe, ``og_est`` stays 1. A SineProbe: the loop runs it from the start and
+        every window's og is estimated with it. ``"auto"``: after the first accepted design,
+        a probe is chosen for it (the frequency by :func:`design_probe`, each mode's
+        amplitude so that it costs :data:`PROBE_COST` of that mode's predicted residual
+        variance) and kept from then on.
+    noise_var : float or (n_modes,) array, optional
+        Variance of the measurement noise ``w`` of ``y`` (> 0), per mode; the POL's is
+        ``noise_var / og_est^2``. None estimates it on every window.
+    margin : float
+        Relative improvement a new controller must show, in [0, 1).
+    drift : bool
+        Run the drift statistic in :meth:`observe` (False: observe always returns False).
+    drift_rate : float
+        Target false alarms per hour of the drift statistic (> 0).
+    drift_span : float
+        Seconds the drift statistic averages over (> 0).
+    design_options : mapping, optional
+        Options passed to every :func:`design` (keys among ``orders``, ``fudges``,
+        ``method``, ``refine``, ``holdout``, ``fine``, ``og_range``), e.g. a small search.
+
+    Attributes
+    ----------
+    interval, window, latency : float
+        As given.
+    probe : SineProbe or None
+        The probe the loop must run now.
+    loop : Loop or None
+        Rate and delay fixed by the first window (og 1); None before it.
+    og_est : (n_modes,) array or None
+        The current optical-gain estimate (None before the first window).
+    designs : tuple of Design or None
+        The designs of the running controller's modes (those of the last accepted update).
+    n_updates : int
+        Calls of :meth:`update` so far.
+    """
+
+    def __init__(self, *, interval, window, latency=0.0, og_range=None, probe=None,
+                 noise_var=None, margin=0.02, drift=True, drift_rate=DRIFT_RATE,
+                 drift_span=DRIFT_SPAN, design_options=None):
+        self.interval = v.positive("interval", interval)
+        self.window = v.positive("window", window)
+        self.latency = v.positive("latency", latency, allow_zero=True)
+        self.og_range = None if og_range is None else check_og_range(og_range)
+        if not (probe is None or probe == "auto" or isinstance(probe, SineProbe)):
+            raise LqgDesignError(f"probe must be None, a SineProbe or 'auto', got {probe!r}")
+        self._auto_probe = isinstance(probe, str)
+        self.probe = None if self._auto_probe else probe
+        if noise_var is not None:
+            nv = np.asarray(noise_var, dtype=float) if v._is_numeric(noise_var) else None
+            if nv is None or nv.ndim > 1:
+                raise LqgDesignError(
+                    f"noise_var must be None, a number or one number per mode, got {noise_var!r}")
+            v.per_mode("noise_var", nv, max(nv.size, 1))
+        self._noise_var = noise_var
+        self.margin = v.positive("margin", margin, allow_zero=True)
+        if self.margin >= 1:
+            raise LqgDesignError(f"margin must be in [0, 1), got {margin!r}")
+        if not isinstance(drift, (bool, np.bool_)):
+            raise LqgDesignError(f"drift must be True or False, got {drift!r}")
+        self.drift = bool(drift)
+        self.drift_rate = v.positive("drift_rate", drift_rate)
+        self.drift_span = v.positive("drift_span", drift_span)
+        if design_options is None:
+            design_options = {}
+        if not isinstance(design_options, Mapping):
+            raise LqgDesignError(f"design_options must be a mapping of design() options "
+                                 f"{_DESIGN_OPTIONS}, got {design_options!r}")
+        unknown = sorted(set(design_options) - set(_DESIGN_OPTIONS))
+        if unknown:
+            raise LqgDesignError(f"design_options may hold {_DESIGN_OPTIONS}, got {unknown}")
+        self._options = dict(design_options)
+        self.loop = None
+        self.og_est = None
+        self.designs = None
+        self.n_updates = 0
+        self._m = None
+        self._drift_due = False
+        self._fired = False
+        self._pred = None            # (sigma2, nu_span, nu_ref) of the controller running
+        self._skip = 0               # frames observe() leaves out before testing again
+        self._buffer = None          # the last span's y'^2, (n_span, n_modes), ring
+        self._filled = 0
+        self._pos = 0
+
+    # ------------------------------------------------------------------ update
+    def update(self, telemetry, controller, *, valid=None) -> Update:
+        """Re-design from one window of telemetry; the guard decides on the swap.
+
+        Parameters
+        ----------
+        telemetry : Telemetry
+            The last ``window`` seconds (or more: the last ``window`` are used) of
+            measurements and applied commands (probe included), recorded under
+            ``controller``; its ``og_est`` is not used (the supervisor's own estimate is).
+        controller : control.StateSpace
+            The running controller, from ``y`` to ``u`` at the loop rate.
+        valid : (n_steps,) or (n_steps, n_modes) bool array, optional
+            False marks the frames that were lost (their samples are placeholders).
+
+        Returns
+        -------
+        Update
+            Data faults (another rate or delay, lost frames, a record the design refuses, a
+            failing design) give ``accepted=False`` with the reason; the running controller
+            stays.
+
+        Raises
+        ------
+        LqgDesignError
+            Programming errors: ``telemetry`` not a Telemetry, ``controller`` not a
+            controller of the loop's rate and modes, ``valid`` not a boolean mask of the
+            telemetry's shape, a ``noise_var`` for another number of modes or a ``window``
+            shorter than the design minimum at the first window's rate.
+        """
+        if not isinstance(telemetry, Telemetry):
+            raise LqgDesignError(
+                f"telemetry must be a lqgdesign.Telemetry, got {type(telemetry).__name__}")
+        mask = self._valid(valid, telemetry)
+        trigger = "first" if self.n_updates == 0 else ("drift" if self._drift_due
+                                                        else "scheduled")
+        self.n_updates += 1
+        self._drift_due = self._fired = False
+        m = telemetry.n_modes
+        if self.loop is None:
+            self._start(telemetry)
+        elif (abs(telemetry.fs - self.loop.fs) > 1e-9 * self.loop.fs
+              or telemetry.delay != self.loop.delay or m != self._m):
+            controller_matrices(controller, fs=self.loop.fs, n_modes=self._m)
+            return self._refused(
+                trigger, f"telemetry at {telemetry.fs:g} Hz, delay {telemetry.delay}, "
+                f"{m} mode(s) refused: the loop runs at {self.loop.fs:g} Hz, delay "
+                f"{self.loop.delay}, {self._m} mode(s); running controller kept")
+        fs, delay = self.loop.fs, self.loop.delay
+        mats = controller_matrices(controller, fs=fs, n_modes=m)
+        n = min(telemetry.n_steps, self._n_window)
+        y = telemetry.measurements.reshape(telemetry.n_steps, m)[-n:]
+        u = telemetry.commands.reshape(telemetry.n_steps, m)[-n:]
+        mask = mask[-n:]
+        if not mask.all():
+            lost = np.flatnonzero(~mask.all(axis=1))
+            return self._refused(
+                trigger, f"{lost.size} lost frame(s) in the window (first at frame "
+                f"{int(lost[0]) + telemetry.n_steps - n}): window skipped, running "
+                "controller kept")
+        if n - delay < DESIGN_MIN_STEPS:
+            return self._refused(
+                trigger, f"window of {n} frames, fewer than the {DESIGN_MIN_STEPS + delay} "
+                "a design needs: window skipped, running controller kept")
+        window = Telemetry(y, u, fs=fs, delay=delay)
+        notes = []
+        try:
+            self._estimate_og(window, notes)
+            return self._redesign(window, mats, trigger, notes)
+        except _FAULTS as exc:
+            return self._refused(trigger, f"window skipped ({_one_line(exc)}); running "
+                                 "controller kept")
+
+    def _valid(self, valid, telemetry) -> np.ndarray:
+        shape = (telemetry.n_steps, telemetry.n_modes)
+        if valid is None:
+            return np.ones(shape, dtype=bool)
+        arr = np.asarray(valid)
+        if arr.dtype != bool or arr.shape not in (shape, shape[:1]):
+            raise LqgDesignError(f"valid must be a boolean array of shape {shape[:1]} or "
+                                 f"{shape} (the telemetry's frames), got {arr.dtype} "
+                                 f"{arr.shape}")
+        return np.broadcast_to(arr.reshape(shape[0], -1), shape)
+
+    def _start(self, telemetry):
+        """The first window: the loop, the window length and the noise per mode."""
+        fs, delay, m = telemetry.fs, telemetry.delay, telemetry.n_modes
+        n_window = int(round(self.window * fs))
+        if n_window - delay < DESIGN_MIN_STEPS:
+            raise LqgDesignError(
+                f"window must hold at least {DESIGN_MIN_STEPS + delay} frames at "
+                f"{fs:g} Hz ({(DESIGN_MIN_STEPS + delay) / fs:.4g} s, the design minimum), "
+                f"got {self.window:g} s")
+        if self._noise_var is not None:
+            self._noise_var = v.per_mode("noise_var", self._noise_var, m)
+        self.loop, self._m, self._n_window = Loop(fs, delay), m, n_window
+        self.og_est = np.ones(m)
+
+    def _estimate_og(self, window, notes):
+        """The window's og estimate (with a probe running), kept when precise enough."""
+        if self.probe is None:
+            return
+        try:
+            est = optical_gain(window, self.probe)
+        except LqgDesignError as exc:
+            notes.append(f"og not estimated ({_one_line(exc)})")
+            return
+        og, std = np.asarray(est.og), np.asarray(est.std)
+        good = np.isfinite(og) & (og > 0) & (std <= OG_MAX_REL_STD * np.abs(og))
+        new = np.where(good, og, self.og_est)
+        self.og_est = np.clip(new, 1e-3, 1e3)
+        notes.append("og " + ", ".join(f"{g:.4g}+-{s:.2g}" + ("" if ok else " (not used)")
+                                       for g, s, ok in zip(og, std, good, strict=True)))
+
+    def _redesign(self, window, mats, trigger, notes) -> Update:
+        loop1, m, og = self.loop, self._m, self.og_est.copy()
+        tel = Telemetry(window.measurements, window.commands, fs=loop1.fs, delay=loop1.delay,
+                        og_est=og)
+        with warnings.catch_warnings():
+            # counted in the reason instead of a warning per update
+            warnings.simplefilter("ignore", LqgDesignWarning)
+            data, _, _, outliers = _input(tel, None, None)
+        if outliers.any():
+            notes.append(f"{int(outliers.sum())} glitch sample(s) repaired")
+        nv = (_noise_var(data, loop1.fs, None) if self._noise_var is None
+              else self._noise_var / og**2)
+        holdout = float(self._options.get("holdout", DESIGN_HOLDOUT))
+        n_train = data.shape[0] - int(round(holdout * data.shape[0]))
+        running = _scaled(mats, og, loop1.fs)           # the running one on y / og_est
+        s_run = _score(running, data, loop1, nv, n_train)
+        t0 = time.perf_counter()
+        designs = []
+        for i in range(m):
+            try:
+                designs.append(self._design_mode(data[:, i], nv[i], i))
+            except _FAULTS as exc:
+                self._predict(running, data)
+                return self._update(None, False, trigger,
+                                    f"design of mode {i} failed ({_one_line(exc)}); running "
+                                    "controller kept" + _notes(notes), None, og, s_run)
+        elapsed = time.perf_counter() - t0
+        block = hybrid([d.controller for d in designs])
+        s_new = _score(block, data, loop1, nv, n_train)
+        new_sum, run_sum = float(np.sum(s_new)), float(np.sum(s_run))
+        scores = f"new {new_sum:.4g} vs running {run_sum:.4g}"
+        rule = f"(accept if new < (1 - {self.margin:g}) running)"
+        if not np.isfinite(new_sum):
+            ok, why = False, f"refused: the new controller is unstable on the window; {scores}"
+        elif np.isfinite(run_sum) and not new_sum < (1 - self.margin) * run_sum:
+            ok, why = False, f"refused: held-out score {scores} {rule}"
+        else:
+            ok, why = True, f"accepted: held-out score {scores} {rule}"
+        if ok and self.og_range is not None:
+            lo, hi = self.og_range
+            mg = margins(block, loop1)
+            low = max(g.gain_margin_lower for g in mg)
+            high = min(g.gain_margin_upper for g in mg)
+            if not (low < lo and high > hi):
+                ok, why = False, (f"refused: stable for og / og_est in ({low:.3g}, "
+                                  f"{high:.3g}), not over og_range ({lo:g}, {hi:g}); {scores}")
+        why += f"; design {elapsed:.2g} s"
+        des = designs[0] if m == 1 else HybridDesign(
+            block, tuple(range(m)), (), tuple(designs), np.zeros(0), float("nan"),
+            np.asarray(nv), s_new, None, loop1, elapsed, outliers)
+        if not ok:
+            self._predict(running, data)
+            return self._update(None, False, trigger, why + _notes(notes), des, og, s_run)
+        new = _scaled(controller_matrices(block), 1.0 / og, loop1.fs)
+        state = self._state(new, window, notes)
+        self.designs = tuple(designs)
+        self._predict(block, data, accepted=True)
+        if self._auto_probe and self.probe is None:
+            self._choose_probe(block, designs, nv, notes)
+        return self._update(new, True, trigger, why + _notes(notes), des, og, s_new,
+                            state=state)
+
+    def _design_mode(self, pol, nv, i) -> Design:
+        """``design()`` of one mode, warm-started from its running design when possible."""
+        options = dict(self._options)
+        if self.designs is not None and _takes(design, "previous"):
+            options["previous"] = self.designs[i]
+        with warnings.catch_warnings():
+            # the record was repaired once above; a second pass is counted there
+            warnings.simplefilter("ignore", LqgDesignWarning)
+            return design(pol, fs=self.loop.fs, delay=self.loop.delay, noise_var=nv,
+                          **options)
+
+    def _state(self, new, window, notes):
+        """The new controller's state for the bumpless swap, once the toolbox has it."""
+        transfer = getattr(_controllers, "transfer_state", None)
+        if transfer is None:
+            return None
+        kwargs = {"probe": self.probe} if _takes(transfer, "probe") else {}
+        try:
+            return np.asarray(transfer(new, window, **kwargs))
+        except _FAULTS as exc:
+            notes.append(f"no transfer state ({_one_line(exc)})")
+            return None
+
+    def _choose_probe(self, block, designs, nv, notes):
+        """``probe="auto"``: design_probe's frequency, amplitudes at PROBE_COST per mode."""
+        try:
+            model = DisturbanceModel.stack([d.model for d in designs])
+            pd = design_probe(block, model, self.loop, nv, n_steps=self._n_window,
+                              precision=_PROBE_PRECISION)
+            # the cost scales as the amplitude squared
+            amp = np.asarray(pd.probe.amplitude, dtype=float) * np.sqrt(
+                PROBE_COST / np.asarray(pd.cost, dtype=float))
+            self.probe = SineProbe(pd.probe.freq, tuple(amp.tolist()))
+            notes.append(f"probe {self.probe.freq:g} Hz, amplitude "
+                         + ", ".join(f"{a:.3g}" for a in amp))
+        except _FAULTS as exc:
+            notes.append(f"no probe chosen ({_one_line(exc)})")
+
+    def _refused(self, trigger, reason) -> Update:
+        m = self._m or 1
+        og = np.ones(m) if self.og_est is None else self.og_est.copy()
+        return self._update(None, False, trigger, reason, None, og, np.full(m, np.nan))
+
+    def _update(self, ctrl, accepted, trigger, reason, des, og, predicted, *, state=None):
+        m = og.size
+        if des is None:
+            order, fudge = np.zeros(m, dtype=np.int64), np.full(m, np.nan)
+        else:
+            parts = [des] if isinstance(des, Design) else list(des.designs)
+            order = np.array([d.order for d in parts], dtype=np.int64)
+            fudge = np.array([d.fudge for d in parts], dtype=float)
+        predicted = np.array(predicted, dtype=float).reshape(m)
+        for arr in (og, order, fudge, predicted):
+            arr.setflags(write=False)
+        if state is not None:
+            state.setflags(write=False)
+        return Update(ctrl, state, bool(accepted), trigger, reason, des, og, self.probe,
+                      order, fudge, predicted)
+
+    # ------------------------------------------------------------------ drift
+    def _predict(self, block, data, *, accepted=False):
+        """The drift statistic's prediction for the controller ``block`` (on y / og_est),
+        from its replay on the window's POL (module docstring)."""
+        self._pred, self._buffer, self._filled, self._pos = None, None, 0, 0
+        if not self.drift:
+            return
+        fs = self.loop.fs
+        n_span = max(int(round(self.drift_span * fs)), 2)
+        self._skip = int(round(self.latency * fs)) if accepted else 0
+        cl = closed_loop_matrices(block, self.loop)
+        if not cl.stable:
+            return
+        yr = lsim(*cl.block("y", "d"), data)[data.shape[0] // 4:]
+        if yr.shape[0] < 4 * n_span:
+            return
+        sigma2 = np.mean(yr**2, axis=0)
+        if not np.all(np.isfinite(sigma2) & (sigma2 > 0)):
+            return
+        lags = min(2 * n_span, yr.shape[0] - 1)
+        rho = _autocorrelation(yr, lags)
+        # the window's rho misses much of the slow residual's correlation (measured: the
+        # degrees of freedom of a stationary hour are 0.5 to 1 times the window's
+        # estimate): divided by DRIFT_DOF_FACTOR
+        self._pred = (sigma2, _dof(rho, n_span) / DRIFT_DOF_FACTOR,
+                      _dof(rho, yr.shape[0]) / DRIFT_DOF_FACTOR, {})
+        self._buffer = np.zeros((n_span, sigma2.size))
+
+    def observe(self, telemetry_chunk) -> bool:
+        """Feed the newest frames; True when an early (drift) update is due.
+
+        Parameters
+        ----------
+        telemetry_chunk : Telemetry
+            The frames recorded since the last call (the simulator's 0.1 s), at the loop's
+            rate and delay; its ``og_est`` is not used.
+
+        Returns
+        -------
+        bool
+            True once the statistic of the module docstring exceeds its threshold; then
+            False until the next :meth:`update`. Always False before the first update,
+            with ``drift=False``, or for a chunk at another rate, delay or number of modes.
+        """
+        if not isinstance(telemetry_chunk, Telemetry):
+            raise LqgDesignError("telemetry_chunk must be a lqgdesign.Telemetry, got "
+                                 f"{type(telemetry_chunk).__name__}")
+        if self._pred is None or self._fired or self.loop is None:
+            return False
+        ch = telemetry_chunk
+        if (abs(ch.fs - self.loop.fs) > 1e-9 * self.loop.fs or ch.delay != self.loop.delay
+                or ch.n_modes != self._m):
+            return False
+        y2 = (ch.measurements.reshape(ch.n_steps, self._m) / self.og_est) ** 2
+        if self._skip:
+            cut = min(self._skip, y2.shape[0])
+            self._skip -= cut
+            y2 = y2[cut:]
+        buf = self._buffer
+        n_span = buf.shape[0]
+        y2 = y2[-n_span:]
+        k = y2.shape[0]
+        if k == 0:
+            return False
+        idx = (self._pos + np.arange(k)) % n_span
+        buf[idx] = y2
+        self._pos = int((self._pos + k) % n_span)
+        self._filled = min(self._filled + k, n_span)
+        if self._filled < n_span:
+            return False
+        sigma2, nu, nu_ref, cache = self._pred
+        threshold = cache.get(ch.n_steps)
+        if threshold is None:
+            alpha = self.drift_rate * (ch.n_steps / self.loop.fs) / 3600.0 / self._m
+            threshold = cache[ch.n_steps] = scipy.stats.f.isf(alpha, nu, nu_ref)
+        stat = np.mean(buf, axis=0) / sigma2
+        if np.any(stat > threshold):
+            self._fired = self._drift_due = True
+            return True
+        return False
+
+
+# ---------------------------------------------------------------------- helpers
+def _scaled(mats, gain, fs) -> control.StateSpace:
+    """The controller ``(A, B, C, D)`` with its input scaled per mode by ``gain``."""
+    A, B, C, D = mats
+    G = np.diag(np.asarray(gain, dtype=float))
+    return as_statespace(A, B @ G, C, D @ G, fs, name="supervised")
+
+
+def _score(ctrl, data, loop, nv, start) -> np.ndarray:
+    """Held-out replay score per mode (inf for a loop unstable on the window)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        s = np.asarray(replay_variance(ctrl, data, loop, nv, start=start), dtype=float)
+    return np.where(np.isfinite(s), s, np.inf)
+
+
+def _autocorrelation(x, lags) -> np.ndarray:
+    """Sample autocorrelation ``rho_j``, j = 0 .. lags, per column (FFT, biased)."""
+    n = x.shape[0]
+    x = x - x.mean(axis=0)
+    size = 1 << int(math.ceil(math.log2(2 * n)))
+    f = np.fft.rfft(x, size, axis=0)
+    acf = np.fft.irfft(np.abs(f) ** 2, size, axis=0)[:lags + 1]
+    return acf / acf[:1]
+
+
+def _dof(rho, n) -> np.ndarray:
+    """Effective degrees of freedom of a mean square of ``n`` frames of a Gaussian series
+    with autocorrelation ``rho``: ``n / (1 + 2 sum_j (1 - j / n) rho_j^2)``."""
+    j = np.arange(1, rho.shape[0])[:, None]
+    w = np.clip(1 - j / n, 0, None)
+    return n / (1 + 2 * np.sum(w * rho[1:] ** 2, axis=0))
+
+
+def _one_line(exc) -> str:
+    text = " ".join(str(exc).split())
+    return text or type(exc).__name__
+
+
+def _notes(notes) -> str:
+    return "".join(f"; {n}" for n in notes)

@@ -1,0 +1,284 @@
+"""The supervisor: per-mode re-design from a telemetry window, the guard, faults, og, drift.
+
+Every test runs the real simulator on the MICADO tip-tilt case (or an exact vibration model)
+and real designs with a small search (``SMALL``): an update of two modes on a 6 s window
+takes about a second.
+"""
+
+import numpy as np
+import pytest
+
+import lqgdesign as lq
+from lqgdesign.controllers import controller_matrices, hybrid
+from lqgdesign.errors import LqgDesignError
+from lqgdesign.tune import Supervisor
+
+FS = 500.0
+SMALL = {"orders": (4, 8, 16), "fudges": (0.3, 1.0, 3.0, 10.0), "fine": False}
+N_WINDOW = 3000                      # 6 s at 500 Hz
+
+
+def _integrator(m=2):
+    return hybrid([lq.integrator(0.4, fs=FS) for _ in range(m)])
+
+
+def _telemetry(run, loop, sl=slice(None)):
+    return lq.Telemetry(run.measurement[sl], run.command[sl], fs=loop.fs, delay=loop.delay)
+
+
+@pytest.fixture(scope="module")
+def micado():
+    """20 s of the MICADO case, 6 s of it under the integrator, and the first update."""
+    sc = lq.scenarios.micado(duration=20.0, seed=11)
+    run = lq.simulate(_integrator(), sc.d[:N_WINDOW], sc.loop, sc.noise_var, seed=2)
+    sup = Supervisor(interval=5.0, window=6.0, design_options=SMALL)
+    up = sup.update(_telemetry(run, sc.loop), _integrator())
+    return sc, run, sup, up
+
+
+def test_first_update_from_integrator_telemetry_is_accepted_near_the_bound(micado):
+    sc, _, sup, up = micado
+    assert up.accepted and up.trigger == "first" and up.reason.startswith("accepted")
+    assert sup.loop.fs == FS and sup.loop.delay == 2
+    psd = sc.total_psd()
+    true = lq.residual_variance(up.controller, psd, sc.loop, sc.noise_var)
+    ratio = true / lq.minimum_variance(psd, sc.loop, sc.noise_var)
+    # 6 s of telemetry and a 12-candidate search: measured 1.03-1.04; a design that missed
+    # the windshake or a vibration line would be at 2 or more
+    assert np.all(ratio < 1.15), ratio
+    # the integrator it replaces is 100 times worse on this case
+    assert np.all(lq.residual_variance(_integrator(), psd, sc.loop, sc.noise_var) > 50 * true)
+    # the predicted variance is a held-out replay of 1.8 s: its scatter on the windshake
+    # and the lines is some 20 % (measured 0.9-1.1 of the exact variance)
+    np.testing.assert_allclose(up.predicted, true, rtol=0.35)
+    assert up.order.dtype == np.int64 and np.all(up.order > 0) and np.all(up.fudge > 0)
+    assert isinstance(up.design, lq.tune.HybridDesign) and len(up.design.designs) == 2
+    assert lq.controllers.is_decoupled(up.controller)
+    np.testing.assert_array_equal(up.og_est, [1.0, 1.0])
+    assert up.probe is None and sup.probe is None
+    with pytest.raises(ValueError):
+        up.predicted[0] = 0.0            # read-only
+
+
+def test_guard_refuses_a_worse_design_and_keeps_the_running_optimal_lqg():
+    # the running controller is the LQG on the exact model, at the bound; the new design is
+    # forced to a fudge of 1e4 (a filter that hardly trusts the measurements)
+    loop = lq.Loop(FS, 2)
+    model = lq.DisturbanceModel.vibration(30.0, 0.02, 5.0, fs=FS) \
+        + lq.DisturbanceModel.vibration(2.0, 0.5, 8.0, fs=FS)
+    nv = 0.5
+    best = lq.lqg(model, loop, nv)
+    d = model.simulate(N_WINDOW, seed=3)
+    run = lq.simulate(best, d, loop, nv, seed=4)
+    sup = Supervisor(interval=5.0, window=6.0, noise_var=nv, margin=0.02,
+                     design_options={"orders": (4, 8), "fudges": (1e4,), "fine": False})
+    up = sup.update(_telemetry(run, loop), best)
+    assert not up.accepted and up.controller is None and up.state is None
+    assert up.reason.startswith("refused: held-out score") and "(1 - 0.02)" in up.reason
+    new, running = (float(x) for x in
+                    up.reason.split("new ")[1].split(" (accept")[0].split(" vs running "))
+    assert new >= 0.98 * running
+    # the new design was made and recorded even though refused
+    assert up.order[0] in (4, 8) and up.fudge[0] == 1e4 and isinstance(up.design, lq.Design)
+    # predicted: the running LQG's held-out replay, against its exact variance (1.8 s of a
+    # 30 Hz line of damping 0.02: about 10 % scatter)
+    exact = lq.residual_variance(best, model, loop, nv)
+    np.testing.assert_allclose(up.predicted, exact, rtol=0.3)
+    assert sup.designs is None            # nothing accepted: no running design
+
+
+def test_scaled_controller_is_the_lqg_with_og_model_and_reaches_the_og_aware_bound():
+    # og = 1.6 true; a probe measures it; the POL is reconstructed with the estimate, the
+    # design is made in those units and the controller's input is divided by og_est
+    loop = lq.Loop(FS, 2)
+    og = 1.6
+    sc = lq.scenarios.micado(duration=N_WINDOW / FS, seed=21)
+    probe = lq.SineProbe(95.0, 1.0)
+    run = lq.simulate(_integrator(), sc.d, loop.with_og(og), sc.noise_var, seed=5,
+                      probe=probe)
+    sup = Supervisor(interval=5.0, window=6.0, probe=probe, noise_var=sc.noise_var,
+                     design_options=SMALL)
+    up = sup.update(_telemetry(run, loop), _integrator())
+    assert up.accepted, up.reason
+    # og within its precision: the Cramer-Rao bound of the probe on this loop (which the
+    # estimator reaches) is about 1 %; 4 sigma
+    crb = lq.analysis.og_crb(_integrator(), sc.total_psd(), loop.with_og(og), sc.noise_var,
+                             probe, n_steps=N_WINDOW)
+    assert np.all(np.abs(up.og_est - og) < 4 * crb), (up.og_est, crb)
+    assert "og " in up.reason
+    # the og_model convention of lqg(): dividing the input by og_est is the LQG whose filter
+    # assumes og_model = og_est on a measurement noise og_est^2 times the POL's
+    for i, des in enumerate(up.design.designs):
+        want = lq.lqg(des.model, loop, des.filter_noise_var * up.og_est[i] ** 2,
+                      fudge=des.fudge, og_model=up.og_est[i])
+        sub = lq.controllers._base.mode_matrices(*controller_matrices(up.controller), i)
+        for a, b in zip(sub, controller_matrices(want), strict=True):
+            np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12 * np.max(np.abs(b)))
+    # and on the true loop (og 1.6) it sits at the og-aware bound; without the scaling
+    # the same design would run at og 1.6 / 1: far from it (or unstable)
+    psd = sc.total_psd()
+    true = lq.residual_variance(up.controller, psd, loop.with_og(og), sc.noise_var)
+    bound = lq.analysis.og_bound(psd, loop, sc.noise_var, [og])[0]
+    assert np.all(true / bound < 1.2), true / bound
+    unscaled = lq.residual_variance(up.design.controller, psd, loop.with_og(og), sc.noise_var)
+    assert np.all(~np.isfinite(unscaled) | (unscaled > 1.3 * true))
+
+
+def test_auto_probe_costs_one_percent_of_the_residual():
+    sc = lq.scenarios.micado(duration=N_WINDOW / FS, seed=31)
+    loop = sc.loop
+    run = lq.simulate(_integrator(), sc.d, loop, sc.noise_var, seed=6)
+    sup = Supervisor(interval=5.0, window=6.0, probe="auto", noise_var=sc.noise_var,
+                     design_options=SMALL)
+    assert sup.probe is None
+    up = sup.update(_telemetry(run, loop), _integrator())
+    assert up.accepted and isinstance(up.probe, lq.SineProbe) and sup.probe is up.probe
+    # the probe's own part of the residual, by superposition: two long runs of the new
+    # controller on the same disturbance and noise, with and without the probe
+    d = lq.scenarios.micado(duration=60.0, seed=32).d
+    w = np.random.default_rng(7).standard_normal(d.shape) * np.sqrt(sc.noise_var)
+    r0 = lq.simulate(up.controller, d, loop, noise=w).residual
+    r1 = lq.simulate(up.controller, d, loop, noise=w, probe=up.probe).residual
+    added = np.mean((r1 - r0)[1000:] ** 2, axis=0)
+    resid = lq.residual_variance(up.controller, sc.total_psd(), loop, sc.noise_var)
+    # PROBE_COST is 1 % of the design model's predicted residual; the true residual is
+    # within some 10 % of it, and the run's sine power is exact to 1 %
+    np.testing.assert_allclose(added / resid, lq.tune.PROBE_COST, rtol=0.25)
+
+
+def test_rate_delay_or_modes_change_refused_and_the_loop_kept(micado):
+    sc, run, sup, first = micado
+    n_before = sup.n_updates
+    for fs, delay in ((1000.0, 2), (FS, 3)):
+        tel = lq.Telemetry(run.measurement, run.command, fs=fs, delay=delay)
+        ctrl = _integrator() if fs == FS else hybrid(
+            [lq.integrator(0.4, fs=fs) for _ in range(2)])
+        if fs != FS:
+            # a controller at another rate than the loop's is a programming error
+            with pytest.raises(LqgDesignError, match="dt|rate|fs"):
+                sup.update(tel, ctrl)
+            ctrl = _integrator()
+        up = sup.update(tel, ctrl)
+        assert not up.accepted and up.controller is None
+        assert "refused" in up.reason and f"delay {delay}" in up.reason
+        assert np.all(np.isnan(up.predicted)) and up.design is None
+    assert sup.loop == lq.Loop(FS, 2) and sup.n_updates == n_before + 3
+    with pytest.raises(LqgDesignError, match="telemetry"):
+        sup.update(run, _integrator())
+    with pytest.raises(LqgDesignError, match="controller"):
+        sup.update(_telemetry(run, sc.loop), "integrator")
+
+
+def test_lost_frames_skip_the_window(micado):
+    sc, run, sup, first = micado
+    tel = _telemetry(run, sc.loop)
+    valid = np.ones(tel.n_steps, dtype=bool)
+    valid[1234:1240] = False
+    up = sup.update(tel, first.controller, valid=valid)
+    assert not up.accepted and up.controller is None and up.design is None
+    assert "6 lost frame(s)" in up.reason and "frame 1234" in up.reason
+    assert "running controller kept" in up.reason
+    with pytest.raises(LqgDesignError, match="valid"):
+        sup.update(tel, first.controller, valid=valid[:-1])
+    with pytest.raises(LqgDesignError, match="valid"):
+        sup.update(tel, first.controller, valid=valid.astype(float))
+
+
+def test_failing_design_recorded_and_running_kept(micado):
+    sc, run, _, first = micado
+    tel = _telemetry(run, sc.loop)
+    # orders far beyond what 2100 training samples allow: no candidate can be built
+    sup = Supervisor(interval=5.0, window=6.0, design_options={"orders": (900,), "fine": False})
+    up = sup.update(tel, _integrator())
+    assert not up.accepted and up.controller is None
+    assert up.reason.startswith("design of mode 0 failed") and "running controller kept" \
+        in up.reason
+    # the running integrator's replay is still known: replaying the POL through the loop
+    # that recorded it gives back the recorded residual of the held-out frames (POL rows
+    # 2099 on, frames 2100 to 2998), up to the noise terms (noise variance 0.017 against
+    # residuals of 1000 mas^2) and the mean the design removes (which an integrator rejects)
+    recorded = np.mean(run.residual[2100:2999] ** 2, axis=0)
+    np.testing.assert_allclose(up.predicted, recorded, rtol=0.02)
+    # a step in the measurements: design() refuses it; recorded, not raised
+    y = run.measurement.copy()
+    y[2000:, 1] += 1e4
+    up = sup.update(lq.Telemetry(y, run.command, fs=FS, delay=2), _integrator())
+    assert not up.accepted and "window skipped" in up.reason and "step" in up.reason
+    # a single glitch is repaired and counted, and the update goes on
+    sup = Supervisor(interval=5.0, window=6.0, design_options=SMALL)
+    y = run.measurement.copy()
+    y[1500, 0] += 5e3
+    up = sup.update(lq.Telemetry(y, run.command, fs=FS, delay=2), _integrator())
+    assert up.accepted and "1 glitch sample(s) repaired" in up.reason
+
+
+def test_drift_fires_on_a_line_and_stays_quiet_on_a_stationary_record(micado):
+    sc, _, _, _ = micado
+    loop = sc.loop
+    run = lq.simulate(_integrator(), sc.d[:N_WINDOW], loop, sc.noise_var, seed=2)
+
+    def supervised():
+        sup = Supervisor(interval=5.0, window=6.0, design_options=SMALL)
+        up = sup.update(_telemetry(run, loop), _integrator())
+        assert up.accepted
+        return sup, up
+
+    def feed(sup, ctrl, d, start):
+        # the new controller run from frame 0 (a swap without transient), fed to observe
+        # in 0.1 s chunks from `start` on; the times (s) at which it fired
+        r = lq.simulate(ctrl, d, loop, sc.noise_var, seed=9)
+        fired = []
+        for k in range(start, d.shape[0] - 49, 50):
+            if sup.observe(lq.Telemetry(r.measurement[k:k + 50], r.command[k:k + 50],
+                                        fs=FS)):
+                fired.append((k + 50) / FS)
+        return fired
+
+    # stationary: 18 s of the same night, no alarm (1 per hour is the design rate; the
+    # measured rate is lower, none in two simulated hours)
+    sup, up = supervised()
+    assert feed(sup, up.controller, sc.d, 1000) == []
+    # a 118 Hz line of 2 mas rms switched on at 10 s: fires within 0.5 s (measured 0.1 s)
+    sup, up = supervised()
+    line = lq.DisturbanceModel.vibration(118.0, 0.001, 2.0, fs=FS)
+    d = sc.d.copy()
+    d[5000:] += np.column_stack([line.simulate(d.shape[0], seed=s)[:, 0]
+                                 for s in (7, 8)])[5000:]
+    fired = feed(sup, up.controller, d, 1000)
+    assert len(fired) == 1 and 10.0 < fired[0] <= 10.5, fired
+    # held off until the next update, whose trigger is then "drift"
+    tel = _telemetry(run, loop)
+    lost = np.ones(tel.n_steps, dtype=bool)
+    lost[100] = False                     # a skipped window: a quick update
+    assert sup.update(tel, up.controller, valid=lost).trigger == "drift"
+    assert sup.update(tel, up.controller, valid=lost).trigger == "scheduled"
+
+
+def test_observe_before_the_first_update_and_without_drift():
+    tel = lq.Telemetry(np.ones((50, 2)), np.zeros((50, 2)), fs=FS)
+    assert Supervisor(interval=5.0, window=6.0).observe(tel) is False
+    with pytest.raises(LqgDesignError, match="telemetry_chunk"):
+        Supervisor(interval=5.0, window=6.0).observe(np.ones((50, 2)))
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"interval": 0.0, "window": 6.0}, "interval"),
+    ({"interval": 5.0, "window": -1.0}, "window"),
+    ({"interval": 5.0, "window": 6.0, "latency": -0.1}, "latency"),
+    ({"interval": 5.0, "window": 6.0, "margin": 1.0}, "margin"),
+    ({"interval": 5.0, "window": 6.0, "probe": "sine"}, "probe"),
+    ({"interval": 5.0, "window": 6.0, "og_range": (2.0, 1.0)}, "og_range"),
+    ({"interval": 5.0, "window": 6.0, "noise_var": -1.0}, "noise_var"),
+    ({"interval": 5.0, "window": 6.0, "drift": "yes"}, "drift"),
+    ({"interval": 5.0, "window": 6.0, "design_options": {"fs": 500.0}}, "design_options"),
+])
+def test_bad_options_refused(kwargs, match):
+    with pytest.raises(LqgDesignError, match=match):
+        Supervisor(**kwargs)
+
+
+def test_window_shorter_than_the_design_minimum_refused_at_the_first_window(micado):
+    sc, run, _, _ = micado
+    sup = Supervisor(interval=5.0, window=2.0)            # 1000 frames < 1026
+    with pytest.raises(LqgDesignError, match="window must hold at least 1026 frames"):
+        sup.update(_telemetry(run, sc.loop), _integrator())
