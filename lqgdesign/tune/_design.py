@@ -42,6 +42,16 @@ Pipeline
        ``log10(fudge)`` around the best fudge. With ``refine=True`` the best
        model is refined by :func:`lqgdesign.identify.refine` (prediction
        error ``delay`` steps ahead, the LQG's horizon) and kept if it scores better.
+    5. Warm start (``previous=``: an earlier :class:`Design`, or the order, horizon and
+       fudge of a controller file's header). Stage 4 is replaced by a search of the
+       previous design's neighbourhood: the previous order and its two neighbours
+       (:func:`_neighbour_orders`, about a factor 1.25 each side) at the previous horizon
+       and fudge, continued one step at a time while an end of that range is the best
+       (at most :data:`WARM_MAX_STEPS` more orders); then a bounded Brent search of
+       ``log10(fudge)`` within :data:`WARM_FUDGE_SPAN` decades of the previous fudge at
+       the best order. No horizon pilot, no coarse grid. If no candidate of the
+       neighbourhood can be built, the full search of stage 4 is run instead (and the
+       progress messages say so).
 
 The chosen candidate's model is the one fitted on the training part: its score
 is an honest held-out estimate of the selection criterion (slightly
@@ -54,6 +64,7 @@ import dataclasses
 import math
 import time
 import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import control
@@ -97,6 +108,14 @@ HORIZON_TIMES = (0.05, 0.1, 0.2, 0.4)
 ROBUST_SCORE_POINTS = 21
 #: states per mode at which the subspace horizon is chosen (the coarse order nearest to it)
 PILOT_ORDER = 24
+#: warm start: the Brent search of log10(fudge) stays within this many decades of the
+#: previous fudge
+WARM_FUDGE_SPAN = 0.3
+#: warm start: orders tried beyond the previous order's neighbours while the best is at an
+#: end of the orders tried
+WARM_MAX_STEPS = 2
+#: warm start: neighbouring orders are about this factor apart (at least one state)
+WARM_ORDER_FACTOR = 1.25
 
 #: dtype of :attr:`Design.candidates`
 CANDIDATE_DTYPE = np.dtype([("order", "i8"), ("horizon", "i8"), ("n_states", "i8"),
@@ -141,8 +160,9 @@ class Design:
     candidates : structured array
         Every candidate (dtype :data:`CANDIDATE_DTYPE`): order, horizon (0 for
         AR), n_states, fudge, score (summed over modes), fit time of the model
-        (s), stage ("horizon", "coarse", "fine", "brent", "refined") and the
-        fraction of ``noise_var`` removed from the model.
+        (s), stage ("horizon", "coarse", "fine", "brent", "refined"; "warm" for the
+        neighbourhood of a warm start, ``previous=``) and the fraction of ``noise_var``
+        removed from the model.
     method : str
         Identification method.
     refined : bool
@@ -224,7 +244,7 @@ class Design:
 
 def design(pol, *, fs=None, delay=None, noise_var=None, orders=None, fudges=None,
            method: str = "subspace", refine: bool = False, holdout: float = DESIGN_HOLDOUT,
-           progress=None, fine: bool = True, og_range=None) -> Design:
+           progress=None, fine: bool = True, og_range=None, previous=None) -> Design:
     """Data-driven LQG design in one call (see the module docstring for the pipeline).
 
     Parameters
@@ -262,6 +282,15 @@ def design(pol, *, fs=None, delay=None, noise_var=None, orders=None, fudges=None
         mismatch, ``0 < lo < hi``: the model chosen by the search is handed to
         :func:`lqgdesign.tune.robust_lqg` (fudge, assumed og and a min-max over the
         Kalman gain), and the result is scored on the held-out data at each og.
+    previous : Design or mapping, optional
+        Warm start (step 5 of the module docstring): an earlier :class:`Design` of the
+        same ``method`` and number of modes (typically from an earlier record of the same
+        loop), or a mapping with the keys ``"order"`` (int >= 1), ``"fudge"`` (> 0) and
+        optionally ``"horizon"`` (int >= 0; 0 or None for the default horizon, ignored by
+        ``"ar"``), as a controller file's header gives them (``ORDERi``, ``HORIZi``,
+        ``FUDGEi``). Only the neighbourhood of that order and fudge is searched, at that
+        horizon; ``orders``, ``fudges`` and ``fine`` then serve only the full search
+        that is run if no candidate of the neighbourhood can be built.
 
     Returns
     -------
@@ -274,7 +303,10 @@ def design(pol, *, fs=None, delay=None, noise_var=None, orders=None, fudges=None
         Too short, NaN/inf or constant data, glitches that cannot be repaired (step
         0 of the module docstring), ``fs <= 0``, ``delay < 1``,
         ``noise_var <= 0``, orders < 1, fudges <= 0, an unknown method,
-        ``holdout`` outside [0.1, 0.9], or no candidate that could be built.
+        ``holdout`` outside [0.1, 0.9], or no candidate that could be built; a
+        ``previous`` that is neither a Design nor a mapping, a Design of another method
+        or number of modes, a mapping without ``order`` or ``fudge`` or with other keys,
+        an order < 1, a horizon < 0 or a fudge <= 0.
 
     Warns
     -----
@@ -304,12 +336,13 @@ def design(pol, *, fs=None, delay=None, noise_var=None, orders=None, fudges=None
     data, fs, delay, mask = _input(pol, fs, delay)
     des = _design(data, fs=fs, delay=delay, noise_var=noise_var, orders=orders,
                   fudges=fudges, method=method, refine=refine, holdout=holdout,
-                  progress=progress, fine=fine, og_range=og_range, t_start=t_start)
+                  progress=progress, fine=fine, og_range=og_range, previous=previous,
+                  t_start=t_start)
     return dataclasses.replace(des, outliers=mask)
 
 
 def _design(data, *, fs, delay, noise_var, orders, fudges, method, refine, holdout, progress,
-            fine, og_range, t_start) -> Design:
+            fine, og_range, t_start, previous=None) -> Design:
     """:func:`design` on the checked, repaired and centred 2-D POL ``data``."""
     m = data.shape[1]
     if method not in DESIGN_METHODS:
@@ -323,6 +356,7 @@ def _design(data, *, fs, delay, noise_var, orders, fudges, method, refine, holdo
     loop = Loop(fs, delay)
     coarse_orders = _orders(orders, m, method)
     coarse_fudges = _fudges(fudges)
+    warm = _previous(previous, method, m)
 
     nv = _noise_var(data, fs, noise_var)
 
@@ -334,50 +368,12 @@ def _design(data, *, fs, delay, noise_var, orders, fudges, method, refine, holdo
             f"part (holdout), got {n_train} and {n_val}")
 
     search = _Search(data, n_train, fs, loop, nv, method, say)
-    horizon, pilot = None, 0
-    if method == "subspace":
-        # the horizon the slow lines need, chosen once at a mid order
-        pilot = min(coarse_orders, key=lambda o: abs(math.log(o / (PILOT_ORDER * m))))
-        for h in search.horizons(pilot):
-            search.evaluate(pilot, h, coarse_fudges, "horizon")
-        if search.best is not None:
-            horizon = search.best.horizon
-            say(f"horizon: {horizon} (at order {pilot}), best so far {search.best_text()}")
-    n_coarse = len(coarse_orders)
-    worse = 0
-    for i, order in enumerate(coarse_orders):
-        before = search.best
-        # each order at the chosen horizon and at its own default (small orders want
-        # a short past); the same model when the two coincide
-        for h in sorted({search.horizon(order, horizon), search.horizon(order, None)}):
-            search.evaluate(order, h, coarse_fudges, "coarse")
-        say(f"coarse {i + 1}/{n_coarse}: order {order}, best so far {search.best_text()}")
-        # default grid: stop climbing once PATIENCE orders in a row above the pilot
-        # order did not improve
-        stalled = before is not None and search.best is before and order > pilot
-        worse = worse + 1 if stalled else 0
-        if orders is None and worse >= PATIENCE and i + 1 < n_coarse:
-            say(f"coarse: {PATIENCE} larger orders did not improve; skipping "
-                f"{list(coarse_orders[i + 1:])}")
-            break
-    if search.best is None:
-        raise LqgDesignError(
-            "no candidate model could be identified and controlled: pol is too short for the "
-            f"orders {list(coarse_orders)} or unsuitable; last error: {search.last_error}")
-
-    if fine:
-        best_order, best_fudge = search.best.order, search.best.fudge
-        local = np.asarray([f for f in coarse_fudges if abs(math.log10(f / best_fudge)) < 0.6])
-        for order in _between(coarse_orders, best_order):
-            search.evaluate(order, search.best.horizon, local, "fine")
-            say(f"fine: order {order}, best so far {search.best_text()}")
-        if method == "subspace":
-            b = search.best
-            for h in (int(round(b.horizon / math.sqrt(2))), int(round(b.horizon * math.sqrt(2)))):
-                search.evaluate(b.order, h, local, "fine")
-            say(f"fine: horizons around {b.horizon}, best so far {search.best_text()}")
-        search.brent(search.best.order, search.best.horizon)
-        say(f"fudge search: best {search.best_text()}")
+    if warm is not None and not _warm_search(search, *warm):
+        say("warm: no candidate near the previous design could be built "
+            f"(last error: {search.last_error}); falling back to the full search")
+        warm = None
+    if warm is None:
+        _full_search(search, coarse_orders, coarse_fudges, orders is None, fine, m)
 
     if refine:
         search.refine_best(delay)
@@ -407,6 +403,135 @@ def _design(data, *, fs, delay, noise_var, orders, fudges, method, refine, holdo
                   b.noise_used, variance, loop, table, method, b.refined,
                   time.perf_counter() - t_start, og_range, og_model, worst,
                   (float(stable[0]), float(stable[1])))
+
+
+def _full_search(search, coarse_orders, coarse_fudges, default_orders, fine, m):
+    """Stage 4 of the module docstring: pilot horizons, coarse orders, fine stages."""
+    method, say = search.method, search.say
+    horizon, pilot = None, 0
+    if method == "subspace":
+        # the horizon the slow lines need, chosen once at a mid order
+        pilot = min(coarse_orders, key=lambda o: abs(math.log(o / (PILOT_ORDER * m))))
+        for h in search.horizons(pilot):
+            search.evaluate(pilot, h, coarse_fudges, "horizon")
+        if search.best is not None:
+            horizon = search.best.horizon
+            say(f"horizon: {horizon} (at order {pilot}), best so far {search.best_text()}")
+    n_coarse = len(coarse_orders)
+    worse = 0
+    for i, order in enumerate(coarse_orders):
+        before = search.best
+        # each order at the chosen horizon and at its own default (small orders want
+        # a short past); the same model when the two coincide
+        for h in sorted({search.horizon(order, horizon), search.horizon(order, None)}):
+            search.evaluate(order, h, coarse_fudges, "coarse")
+        say(f"coarse {i + 1}/{n_coarse}: order {order}, best so far {search.best_text()}")
+        # default grid: stop climbing once PATIENCE orders in a row above the pilot
+        # order did not improve
+        stalled = before is not None and search.best is before and order > pilot
+        worse = worse + 1 if stalled else 0
+        if default_orders and worse >= PATIENCE and i + 1 < n_coarse:
+            say(f"coarse: {PATIENCE} larger orders did not improve; skipping "
+                f"{list(coarse_orders[i + 1:])}")
+            break
+    if search.best is None:
+        raise LqgDesignError(
+            "no candidate model could be identified and controlled: pol is too short for the "
+            f"orders {list(coarse_orders)} or unsuitable; last error: {search.last_error}")
+
+    if fine:
+        best_order, best_fudge = search.best.order, search.best.fudge
+        local = np.asarray([f for f in coarse_fudges if abs(math.log10(f / best_fudge)) < 0.6])
+        for order in _between(coarse_orders, best_order):
+            search.evaluate(order, search.best.horizon, local, "fine")
+            say(f"fine: order {order}, best so far {search.best_text()}")
+        if method == "subspace":
+            b = search.best
+            for h in (int(round(b.horizon / math.sqrt(2))), int(round(b.horizon * math.sqrt(2)))):
+                search.evaluate(b.order, h, local, "fine")
+            say(f"fine: horizons around {b.horizon}, best so far {search.best_text()}")
+        search.brent(search.best.order, search.best.horizon)
+        say(f"fudge search: best {search.best_text()}")
+
+
+def _warm_search(search, order, horizon, fudge) -> bool:
+    """Step 5 of the module docstring around ``order`` (at ``horizon``, None for each order's
+    default) and ``fudge``; False when no candidate could be built."""
+    tried = {}
+
+    def at(o):
+        if o not in tried:
+            tried[o] = search.score(o, horizon, fudge, "warm")
+
+    for o in _neighbour_orders(order):
+        at(o)
+    if search.best is None:
+        return False
+    for _ in range(WARM_MAX_STEPS):
+        # the best at an end of the orders tried: the process may have gained or lost
+        # a component, so take one more step that way
+        lo, hi, b = min(tried), max(tried), search.best.order
+        step = (_neighbour_orders(hi)[-1] if b == hi
+                else _neighbour_orders(lo)[0] if b == lo else None)
+        if step is None or step in tried:
+            break
+        at(step)
+    search.say(f"warm: orders {sorted(tried)} at fudge {fudge:.3g}, best so far "
+               f"{search.best_text()}")
+    search.brent(search.best.order, search.best.horizon, span=WARM_FUDGE_SPAN, stage="warm")
+    search.say(f"warm fudge search: best {search.best_text()}")
+    return True
+
+
+def _neighbour_orders(order: int) -> list[int]:
+    """``order`` and its neighbours about :data:`WARM_ORDER_FACTOR` below and above (at
+    least one state away; none below 1)."""
+    lo = min(order - 1, int(round(order / WARM_ORDER_FACTOR)))
+    hi = max(order + 1, int(round(order * WARM_ORDER_FACTOR)))
+    return sorted({o for o in (lo, order, hi) if o >= 1})
+
+
+def _previous(previous, method, m):
+    """``previous`` of :func:`design` checked: (order, horizon or None, fudge), or None."""
+    if previous is None:
+        return None
+    if isinstance(previous, Design):
+        if previous.method != method:
+            raise LqgDesignError(
+                f"previous must be a design of the method asked (method={method!r}), got a "
+                f"{previous.method!r} design")
+        n = int(np.size(previous.noise_var))
+        if n != m:
+            raise LqgDesignError(
+                f"previous must be a design of {m} mode(s) (the columns of pol), got a design "
+                f"of {n}")
+        order, horizon, fudge = previous.order, previous.horizon, previous.fudge
+    elif isinstance(previous, Mapping):
+        keys = set(previous)
+        missing = sorted({"order", "fudge"} - keys)
+        extra = sorted(str(k) for k in keys - {"order", "horizon", "fudge"})
+        if missing or extra:
+            raise LqgDesignError(
+                "previous must be a mapping with the keys 'order', 'fudge' and optionally "
+                f"'horizon', got missing {missing}, unknown {extra}")
+        order, horizon, fudge = previous["order"], previous.get("horizon"), previous["fudge"]
+    else:
+        raise LqgDesignError(
+            "previous must be None, a Design or a mapping with the keys 'order', 'horizon' "
+            f"and 'fudge', got {type(previous).__name__}")
+    order = _whole("previous order", order, 1)
+    horizon = None if horizon is None else _whole("previous horizon", horizon, 0)
+    fudge = v.positive("previous fudge", fudge)
+    if method != "subspace" or horizon == 0:
+        horizon = None
+    return order, horizon, fudge
+
+
+def _whole(name, value, minimum):
+    """An integer >= ``minimum``; a float with an integral value (a file header's) too."""
+    if isinstance(value, (float, np.floating)) and np.isfinite(value) and value == int(value):
+        value = int(value)
+    return v.integer(name, value, minimum=minimum)
 
 
 # ---------------------------------------------------------------------- search
@@ -528,12 +653,12 @@ class _Search:
         for f in fudges:
             self.score(order, horizon, float(f), stage)
 
-    def brent(self, order, horizon, entry=None, refined=False, stage="brent"):
-        """Bounded Brent search of log10(fudge) within half a decade of the best fudge."""
+    def brent(self, order, horizon, entry=None, refined=False, stage="brent", span=0.5):
+        """Bounded Brent search of log10(fudge) within ``span`` decades of the best fudge."""
         c = math.log10(self.best.fudge)
         res = so.minimize_scalar(
             lambda lf: self.score(order, horizon, 10.0**lf, stage, entry, refined),
-            bounds=(c - 0.5, c + 0.5), method="bounded",
+            bounds=(c - span, c + span), method="bounded",
             options={"xatol": FUDGE_XTOL, "maxiter": 20})
         return res
 

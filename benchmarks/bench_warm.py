@@ -1,0 +1,90 @@
+"""Benchmark of the warm-started re-design, ``design(..., previous=...)``, against the full
+search on the same record, side by side in one run.
+
+For each case (the 500 Hz and 1 kHz cases of ``bench_design.py``) and record length (2500,
+5000 and 15 000 samples) it draws two records of the same process (other seeds): the
+previous design is the full search on the first; on the second it runs the full search and
+the warm search from that previous design, and prints the time ratio (full / warm; target
+>= 10) and the ratio of their true residual variances on the true model (warm / full; target
+<= 1.02), each also against the minimum-variance bound, with the candidates each evaluated.
+
+Run: ``python benchmarks/bench_warm.py [--quick] [--lengths N ...] [--cases I ...]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from bench_design import CASES, true_model  # noqa: E402
+
+import lqgdesign as lq  # noqa: E402
+
+LENGTHS = (2500, 5000, 15_000)
+#: by default: three 500 Hz cases (wide, narrow, sharp lines) and one 1 kHz case
+DEFAULT_CASES = (0, 4, 7, 10)
+
+
+def record(model, noise, n, seed):
+    gen = np.random.default_rng(seed)
+    return model.simulate(n, seed=gen)[:, 0] + np.sqrt(noise) * gen.standard_normal(n)
+
+
+def run(case, n):
+    name, fs, noise, kind, vibs = CASES[case]
+    true = true_model(fs, kind, vibs)
+    loop = lq.Loop(fs, 2)
+    bound = lq.minimum_variance(true, loop, noise)[0]
+    first = lq.design(record(true, noise, n, 1000 + case), fs=fs, delay=2)
+    pol = record(true, noise, n, 2000 + case)
+    t0 = time.perf_counter()
+    full = lq.design(pol, fs=fs, delay=2)
+    t_full = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    warm = lq.design(pol, fs=fs, delay=2, previous=first)
+    t_warm = time.perf_counter() - t0
+    v_full = lq.residual_variance(full.controller, true, loop, noise)[0]
+    v_warm = lq.residual_variance(warm.controller, true, loop, noise)[0]
+    return {"name": name, "n": n, "t_full": t_full, "t_warm": t_warm,
+            "speed": t_full / t_warm, "quality": v_warm / v_full,
+            "full": v_full / bound, "warm": v_warm / bound,
+            "c_full": full.candidates.size, "c_warm": warm.candidates.size,
+            "prev": f"{first.order}/{first.horizon}/{first.fudge:.3g}",
+            "got": f"{warm.order}/{warm.horizon}/{warm.fudge:.3g}",
+            "fell_back": bool(np.any(warm.candidates["stage"] != "warm"))}
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="one case at 5000 samples")
+    ap.add_argument("--lengths", type=int, nargs="+", default=list(LENGTHS))
+    ap.add_argument("--cases", type=int, nargs="+", default=list(DEFAULT_CASES),
+                    help=f"indices into bench_design.CASES (0 to {len(CASES) - 1})")
+    args = ap.parse_args()
+    cases, lengths = (([0], [5000]) if args.quick else (args.cases, args.lengths))
+    print("warm start design(previous=full design on another record of the process) vs the "
+          "full search on the same record; subspace, noise_var estimated")
+    print(f"{'case':>20} {'n':>6} {'full s':>7} {'warm s':>7} {'speed':>6} {'warm/full':>9} "
+          f"{'full/bnd':>8} {'warm/bnd':>8} {'cands':>9} {'previous o/h/f':>15} "
+          f"{'warm o/h/f':>15}")
+    rows = []
+    for n in lengths:
+        for case in cases:
+            r = run(case, n)
+            rows.append(r)
+            print(f"{r['name']:>20} {r['n']:6d} {r['t_full']:7.2f} {r['t_warm']:7.3f} "
+                  f"{r['speed']:6.1f} {r['quality']:9.4f} {r['full']:8.4f} {r['warm']:8.4f} "
+                  f"{r['c_full']:4d}/{r['c_warm']:<4d} {r['prev']:>15} {r['got']:>15}"
+                  + ("  (fell back to the full search)" if r["fell_back"] else ""), flush=True)
+    print(f"slowest speed-up {min(r['speed'] for r in rows):.1f} (target >= 10), worst "
+          f"warm/full {max(r['quality'] for r in rows):.4f} (target <= 1.02)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,132 @@
+"""Tests of the warm-started re-design, ``lqgdesign.design(..., previous=...)``."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import lqgdesign as lq
+from lqgdesign.errors import LqgDesignError
+from lqgdesign.tune import design
+from lqgdesign.tune._design import WARM_MAX_STEPS
+
+FS = 500.0
+N = 4096
+NOISE = 0.5
+# a reduced full search keeps the file fast; benchmarks/bench_warm.py runs the default
+ORDERS = (2, 4, 6, 8, 12)
+
+
+@pytest.fixture(scope="module")
+def case():
+    """A plateau plus two lines; the previous design is the full search on another record."""
+    true = (lq.DisturbanceModel.vibration(0.5, 0.8, 5.0, fs=FS)
+            + lq.DisturbanceModel.vibration(23.0, 0.01, 3.0, fs=FS)
+            + lq.DisturbanceModel.vibration(71.0, 0.005, 1.5, fs=FS))
+    records = []
+    for seed in (11, 12):
+        gen = np.random.default_rng(seed)
+        records.append(true.simulate(N, seed=gen)[:, 0]
+                       + np.sqrt(NOISE) * gen.standard_normal(N))
+    prev = design(records[0], fs=FS, delay=2, orders=ORDERS)
+    full = design(records[1], fs=FS, delay=2, orders=ORDERS)
+    messages = []
+    warm = design(records[1], fs=FS, delay=2, previous=prev, progress=messages.append)
+    return true, records, prev, full, warm, messages
+
+
+def test_warm_start_matches_the_full_search(case):
+    true, _, _, full, warm, _ = case
+    loop = lq.Loop(FS, 2)
+    v_full = lq.residual_variance(full.controller, true, loop, NOISE)[0]
+    v_warm = lq.residual_variance(warm.controller, true, loop, NOISE)[0]
+    # the issue's target: the warm start's true residual within 2 % of the full search's
+    assert v_warm <= 1.02 * v_full
+    # and both near the minimum-variance bound of the true model (an independent yardstick;
+    # 4096 samples of a 71 Hz line of damping 0.005 leave a few per cent of estimation loss)
+    bound = lq.minimum_variance(true, loop, NOISE)[0]
+    assert v_warm / bound < 1.1
+
+
+def test_warm_start_evaluates_few_candidates(case):
+    _, _, prev, full, warm, messages = case
+    c = warm.candidates
+    assert set(c["stage"]) == {"warm"}
+    # three orders around the previous one, at most WARM_MAX_STEPS more, then one Brent
+    # search (bounded by its 20 iterations): far fewer than the full search's grid
+    assert len(set(c["order"])) <= 3 + WARM_MAX_STEPS
+    assert prev.order in set(c["order"])
+    assert c.size <= 3 + WARM_MAX_STEPS + 20
+    assert c.size * 5 < full.candidates.size
+    assert np.all(c["horizon"] == prev.horizon)
+    assert any(m.startswith("warm:") for m in messages)
+    assert not any("falling back" in m for m in messages)
+
+
+def test_previous_as_a_mapping_gives_the_same_design(case):
+    _, records, prev, _, warm, _ = case
+    header = {"order": float(prev.order), "horizon": prev.horizon, "fudge": prev.fudge}
+    again = design(records[1], fs=FS, delay=2, previous=header)
+    # no randomness and the same neighbourhood: the same candidates and controller
+    assert again.order == warm.order and again.fudge == warm.fudge
+    np.testing.assert_array_equal(again.candidates["score"], warm.candidates["score"])
+    np.testing.assert_array_equal(again.controller.A, warm.controller.A)
+
+
+def test_previous_without_horizon_uses_the_default(case):
+    _, records, prev, _, _, _ = case
+    des = design(records[1], fs=FS, delay=2, previous={"order": prev.order, "fudge": 1.0})
+    assert set(des.candidates["stage"]) == {"warm"}
+    # lq.identify.default_horizon at every order tried (30 at these small orders)
+    n_train = N - int(round(0.3 * N))
+    assert all(h == lq.identify.default_horizon(int(o), 1, n_train)
+               for o, h in zip(des.candidates["order"], des.candidates["horizon"], strict=True))
+
+
+def test_warm_start_falls_back_to_the_full_search(case):
+    _, records, _, _, _, _ = case
+    messages = []
+    # no model of 3000 states can be fitted to 2867 training samples
+    des = design(records[1], fs=FS, delay=2, orders=(2, 4), fine=False,
+                 previous={"order": 3000, "horizon": 0, "fudge": 1.0},
+                 progress=messages.append)
+    assert any("falling back to the full search" in m for m in messages)
+    assert "coarse" in set(des.candidates["stage"])
+    assert des.order in (2, 4)
+
+
+def test_warm_start_ar(case):
+    _, records, _, _, _, _ = case
+    des = design(records[1], fs=FS, delay=2, method="ar",
+                 previous={"order": 6, "horizon": 123, "fudge": 1.0})
+    assert set(des.candidates["stage"]) == {"warm"}
+    assert np.all(des.candidates["horizon"] == 0)        # AR has no horizon
+    # 6 and its neighbours a factor 1.25 away: 6 / 1.25 = 4.8 -> 5, 6 x 1.25 = 7.5 -> 8
+    assert set(des.candidates["order"]) >= {5, 6, 8}
+
+
+@pytest.mark.parametrize("previous, match", [
+    ({"order": 0, "horizon": 30, "fudge": 1.0}, "previous order must be an integer >= 1"),
+    ({"order": 2.5, "horizon": 30, "fudge": 1.0}, "previous order must be an integer"),
+    ({"order": 8, "horizon": -1, "fudge": 1.0}, "previous horizon must be an integer >= 0"),
+    ({"order": 8, "horizon": 30, "fudge": 0.0}, r"previous fudge must be finite and > 0"),
+    ({"order": 8, "horizon": 30, "fudge": -2.0}, r"previous fudge must be finite and > 0"),
+    ({"order": 8, "horizon": 30, "fudge": np.nan}, r"previous fudge must be finite and > 0"),
+    ({"order": 8, "horizon": 30}, r"missing \['fudge'\]"),
+    ({"order": 8, "fudge": 1.0, "gain": 0.5}, r"unknown \['gain'\]"),
+    ([8, 30, 1.0], "previous must be None, a Design or a mapping"),
+    ("ORDER1", "previous must be None, a Design or a mapping"),
+])
+def test_rejects_bad_previous(case, previous, match):
+    _, records, _, _, _, _ = case
+    with pytest.raises(LqgDesignError, match=match):
+        design(records[1], fs=FS, delay=2, previous=previous)
+
+
+def test_rejects_a_design_of_another_method_or_number_of_modes(case):
+    _, records, prev, _, _, _ = case
+    with pytest.raises(LqgDesignError, match="method asked .method='ar'.*'subspace' design"):
+        design(records[1], fs=FS, delay=2, method="ar", previous=prev)
+    two = dataclasses.replace(prev, noise_var=np.full(2, NOISE))
+    with pytest.raises(LqgDesignError, match=r"design of 1 mode\(s\).*got a design of 2"):
+        design(records[1], fs=FS, delay=2, previous=two)
