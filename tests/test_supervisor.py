@@ -52,6 +52,9 @@ def test_first_update_from_integrator_telemetry_is_accepted_near_the_bound(micad
     # and the lines is some 20 % (measured 0.9-1.1 of the exact variance)
     np.testing.assert_allclose(up.predicted, true, rtol=0.35)
     assert up.order.dtype == np.int64 and np.all(up.order > 0) and np.all(up.fudge > 0)
+    # the bumpless state of the new controller over the window (no probe)
+    np.testing.assert_array_equal(
+        up.state, lq.controllers.transfer_state(up.controller, _telemetry(micado[1], sc.loop)))
     assert isinstance(up.design, lq.tune.HybridDesign) and len(up.design.designs) == 2
     assert lq.controllers.is_decoupled(up.controller)
     np.testing.assert_array_equal(up.og_est, [1.0, 1.0])
@@ -92,13 +95,16 @@ def test_scaled_controller_is_the_lqg_with_og_model_and_reaches_the_og_aware_bou
     # design is made in those units and the controller's input is divided by og_est
     loop = lq.Loop(FS, 2)
     og = 1.6
-    sc = lq.scenarios.micado(duration=N_WINDOW / FS, seed=21)
-    probe = lq.SineProbe(95.0, 1.0)
+    # the window: frames 777 on of the run, whose probe (phases 0.3 and -1 rad) started
+    # at frame 0
+    sc = lq.scenarios.micado(duration=(N_WINDOW + 777) / FS, seed=21)
+    probe = lq.SineProbe(95.0, 1.0, phase=(0.3, -1.0))
     run = lq.simulate(_integrator(), sc.d, loop.with_og(og), sc.noise_var, seed=5,
                       probe=probe)
+    tel = _telemetry(run, loop, slice(777, None))
     sup = Supervisor(interval=5.0, window=6.0, probe=probe, noise_var=sc.noise_var,
                      design_options=SMALL)
-    up = sup.update(_telemetry(run, loop), _integrator())
+    up = sup.update(tel, _integrator())
     assert up.accepted, up.reason
     # og within its precision: the Cramer-Rao bound of the probe on this loop (which the
     # estimator reaches) is about 1 %; 4 sigma
@@ -122,6 +128,15 @@ def test_scaled_controller_is_the_lqg_with_og_model_and_reaches_the_og_aware_bou
     assert np.all(true / bound < 1.2), true / bound
     unscaled = lq.residual_variance(up.design.controller, psd, loop.with_og(og), sc.noise_var)
     assert np.all(~np.isfinite(unscaled) | (unscaled > 1.3 * true))
+    # the bumpless state: transfer_state with the probe's samples, their phase read off the
+    # commands (the window does not say it starts at the probe's frame 777). The phase is
+    # estimated against a line some 30 times above the commands' spectrum: a few mrad, and
+    # the state differs by that fraction of the probe's share of it (measured 1e-4)
+    want = lq.controllers.transfer_state(up.controller, tel, probe=probe, start=777)
+    np.testing.assert_allclose(up.state, want, rtol=0, atol=1e-2 * np.max(np.abs(want)))
+    # without the probe taken out, the command memory would be off by the probe (1 mas)
+    raw = lq.controllers.transfer_state(up.controller, tel)
+    assert np.max(np.abs(raw - want)) > 0.3
 
 
 def test_auto_probe_costs_one_percent_of_the_residual():

@@ -31,7 +31,8 @@ due). An update
    only if every mode's loop is stable for ``og / og_est`` over ``og_range``
    (:func:`lqgdesign.analysis.margins`);
 6. gives the new controller's initial state for a bumpless swap
-   (:func:`lqgdesign.controllers.transfer_state`, when the toolbox has it).
+   (:func:`lqgdesign.controllers.transfer_state` over the window, with the probe's samples
+   in it, whose phase is read off the commands: see ``Supervisor._probe_samples``).
 
 The drift statistic of :meth:`Supervisor.observe`
 --------------------------------------------------
@@ -83,17 +84,16 @@ import numpy as np
 import scipy.stats
 
 from .. import _validate as v
-from .. import controllers as _controllers
 from .._linsim import lsim
-from ..analysis import margins, replay_variance
+from ..analysis import margins, open_loop, replay_variance
 from ..analysis._closed_loop import closed_loop_matrices
-from ..controllers import controller_matrices, hybrid
+from ..controllers import controller_matrices, hybrid, transfer_state
 from ..controllers._base import as_statespace
 from ..errors import LqgDesignError, LqgDesignWarning
 from ..identify import optical_gain
 from ..loop import Loop
 from ..models import DisturbanceModel
-from ..probes import SineProbe
+from ..probes import SineProbe, probe_frames
 from ..telemetry import Telemetry
 from ._design import DESIGN_HOLDOUT, DESIGN_MIN_STEPS, Design, _input, _noise_var, design
 from ._hybrid import HybridDesign
@@ -144,8 +144,8 @@ class Update:
         ``1 / og_est``), when ``accepted``; None otherwise.
     state : (n_states,) array or None
         Its state at the frame after the window's last one, for a bumpless swap
-        (:func:`lqgdesign.controllers.transfer_state`); None when not accepted or when the
-        toolbox has no ``transfer_state``.
+        (:func:`lqgdesign.controllers.transfer_state`); None when not accepted (or when it
+        could not be computed, which the reason says).
     accepted : bool
         Whether the new controller should replace the running one.
     trigger : str
@@ -457,7 +457,7 @@ class Supervisor:
             self._predict(running, data)
             return self._update(None, False, trigger, why + _notes(notes), des, og, s_run)
         new = _scaled(controller_matrices(block), 1.0 / og, loop1.fs)
-        state = self._state(new, window, notes)
+        state = self._state(new, window, _scaled(mats, np.ones(m), loop1.fs), notes)
         self.designs = tuple(designs)
         self._predict(block, data, accepted=True)
         if self._auto_probe and self.probe is None:
@@ -476,17 +476,37 @@ class Supervisor:
             return design(pol, fs=self.loop.fs, delay=self.loop.delay, noise_var=nv,
                           **options)
 
-    def _state(self, new, window, notes):
-        """The new controller's state for the bumpless swap, once the toolbox has it."""
-        transfer = getattr(_controllers, "transfer_state", None)
-        if transfer is None:
-            return None
-        kwargs = {"probe": self.probe} if _takes(transfer, "probe") else {}
+    def _state(self, new, window, running, notes):
+        """The new controller's state for the bumpless swap
+        (:func:`lqgdesign.controllers.transfer_state`), the probe's samples in the window
+        taken out of the commands."""
         try:
-            return np.asarray(transfer(new, window, **kwargs))
+            probe = None if self.probe is None else self._probe_samples(window, running)
+            return np.asarray(transfer_state(new, window, probe=probe))
         except _FAULTS as exc:
             notes.append(f"no transfer state ({_one_line(exc)})")
             return None
+
+    def _probe_samples(self, window, running) -> np.ndarray:
+        """The probe's samples over the window: its amplitude, and its phase (the window
+        does not say which frame of the probe's count it starts at) from the commands.
+
+        With ``u = C y + s`` and ``y = og (d - z^-delay u) + w``, the commands are
+        ``u = (I + L)^{-1} s`` plus disturbance terms, ``L = og z^-delay C`` the running
+        loop's open loop: the complex amplitude of ``s`` at the probe's frequency is
+        ``(I + L(f0)) c_u``, ``c_u = (2 / M) sum_k u_k e^{-j w0 k}`` over the last ``M``
+        frames (a whole number of periods), referred to the window's first frame."""
+        fs, delay, m = self.loop.fs, self.loop.delay, self._m
+        f0, n = self.probe.freq, window.n_steps
+        w0 = 2 * np.pi * f0 / fs
+        M = probe_frames(n, delay, fs=fs, freq=f0)
+        k = np.arange(n - M, n)
+        u = window.commands.reshape(n, m)[n - M:]
+        cu = (2.0 / M) * (np.exp(-1j * w0 * k) @ u)
+        L = np.asarray(open_loop(running, self.loop.with_og(self.og_est), [f0])).reshape(m, m)
+        phase = np.angle((np.eye(m) + L) @ cu)
+        amp = v.per_mode("probe.amplitude", self.probe.amplitude, m)
+        return amp * np.cos(w0 * np.arange(n)[:, None] + phase)
 
     def _choose_probe(self, block, designs, nv, notes):
         """``probe="auto"``: design_probe's frequency, amplitudes at PROBE_COST per mode."""
