@@ -21,6 +21,12 @@ pyramid noise per mode (:meth:`~lqgdesign.disturbances.PyramidNoise.modal_varian
 as an option, vibrations on the two astigmatisms (Noll 5 and 6), which MICADO expects but
 whose lines no public document fixes: their frequencies, dampings and amplitudes are the
 user's.
+
+:func:`micado_night` is the tip-tilt case of :func:`micado` on a night whose conditions
+change: vibration lines, windshake and atmosphere rms and the optical gain follow
+:class:`~lqgdesign.disturbances.Schedule` s, and :meth:`Night.frozen` gives the conditions
+frozen at any time, the input of the frozen-time bound
+(:func:`lqgdesign.analysis.frozen_bound`).
 """
 
 from __future__ import annotations
@@ -31,12 +37,21 @@ from types import MappingProxyType
 import numpy as np
 
 from . import _validate as v
+from .analysis._og import OG_LIMITS
 from .analysis._strehl import tip_tilt_strehl
 from .disturbances._atmosphere import ELT_DIAMETER, Atmosphere, AtmosphericTilt, Profile
 from .disturbances._modal import ModalAtmosphere
+from .disturbances._night import (
+    ScheduledVibration,
+    _lines,
+    scheduled_scale,
+    scheduled_vibration_psd,
+    scheduled_vibration_series,
+)
 from .disturbances._psd_series import fft_grid, grid_size, synthesize
+from .disturbances._schedule import Schedule
 from .disturbances._vibrations import MICADO_DAMPING as MICADO_VIBRATION_DAMPING
-from .disturbances._vibrations import micado_vibrations, vibration_model
+from .disturbances._vibrations import MICADO_TOTAL_RMS, micado_vibrations, vibration_model
 from .disturbances._wfs_noise import PyramidNoise, _magnitude
 from .disturbances._windshake import Windshake
 from .errors import LqgDesignError
@@ -45,9 +60,9 @@ from .models import DisturbanceModel, Psd
 
 __all__ = ["ASTIGMATISM", "MICADO_CASES", "MICADO_DELAY", "MICADO_DIAMETER",
            "MICADO_EQUIVALENT_WIND", "MICADO_FS", "MICADO_HIGH_ORDERS", "MICADO_MAGNITUDE",
-           "MICADO_MAX_DURATION",
+           "MICADO_MAX_DURATION", "MICADO_NIGHT_DURATION", "MICADO_NIGHTS",
            "MICADO_PSF_WAVELENGTH", "MICADO_WFS_WAVELENGTH", "MICADO_WINDSHAKE_FACTOR",
-           "MICADO_ZENITH", "Scenario", "micado", "micado_high_orders"]
+           "MICADO_ZENITH", "Night", "Scenario", "micado", "micado_high_orders", "micado_night"]
 
 #: The cases of :func:`micado`, each adding one component to the previous.
 MICADO_CASES = ("atm", "atm+windshake", "atm+windshake+vibrations")
@@ -273,6 +288,255 @@ def micado_high_orders(*, modes=MICADO_HIGH_ORDERS, magnitude=MICADO_MAGNITUDE, 
     nv = np.asarray(noise.modal_variance(mag, js), dtype=float)
     return _scenario(case, series, psds, {}, nv, mag, modes=js, unit="nm")
 
+
+
+#: the named nights of :func:`micado_night`
+MICADO_NIGHTS = ("default", "og-drift", "stationary")
+#: length of a named night in s
+MICADO_NIGHT_DURATION = 120.0
+
+
+@dataclass(frozen=True, eq=False)
+class Night:
+    """A non-stationary MICADO tip-tilt disturbance, its schedules and frozen-time models.
+
+    Attributes
+    ----------
+    name : str
+        The named night it started from (one of :data:`MICADO_NIGHTS`).
+    d : (n_steps, 2) array
+        The disturbance series d_k on tip and tilt (noise free, frame averaged), in mas;
+        read-only.
+    fs : float
+        Frame rate in Hz (500).
+    loop : Loop
+        Rate and delay (500 Hz, 2 frames), ``og`` 1: the true optical gain of each frame
+        is in ``og``.
+    noise_var : (2,) array
+        WFS noise variance per mode per frame at ``magnitude``, mas^2.
+    og : (n_steps,) array
+        The true optical-gain mismatch of each frame (ones when constant), the ``og=`` of
+        :func:`lqgdesign.simulate`; read-only.
+    events : tuple of float
+        Times in s (sorted, within the night) where a schedule starts a step or a ramp.
+    duration : float
+        Length in s, ``n_steps / fs``.
+    magnitude : float
+        Guide-star magnitude in the sensing band.
+    components : mapping of str to (n_steps, 2) array
+        ``"atm"``, ``"windshake"``, ``"vibrations"``: the scaled series summed in ``d``.
+    psds : mapping of str to Psd
+        ``"atm"``, ``"windshake"``: the exact PSDs of the stationary series before their
+        rms factors (the :func:`micado` tables).
+    schedules : mapping of str to Schedule
+        ``"atmosphere"`` and ``"windshake"`` (rms factors) and ``"og"``.
+    lines : tuple of ScheduledVibration
+        The vibration lines.
+    wfs_wavelength : float
+        Sensing wavelength in m.
+    psf_wavelength : float
+        Imaging (PSF) wavelength in m, used by :meth:`tip_tilt_strehl`.
+    diameter : float
+        Pupil diameter in m.
+    modes : tuple of int
+        Noll index of each column: (2, 3).
+    unit : str
+        ``"mas"``.
+    """
+
+    name: str
+    d: np.ndarray
+    fs: float
+    loop: Loop
+    noise_var: np.ndarray
+    og: np.ndarray
+    events: tuple
+    duration: float
+    magnitude: float
+    components: MappingProxyType
+    psds: MappingProxyType
+    schedules: MappingProxyType
+    lines: tuple
+    wfs_wavelength: float
+    psf_wavelength: float
+    diameter: float
+    modes: tuple = (2, 3)
+    unit: str = "mas"
+
+    def frozen(self, t) -> tuple:
+        """The conditions frozen at time ``t``: the disturbance's PSD and the true og.
+
+        ``S_t(f) = a(t)^2 S_atm(f) + w(t)^2 S_windshake(f) + sum_lines S_line(f; t)``, with
+        ``a`` and ``w`` the rms factors and ``S_line(f; t)`` the exact PSD of each line's
+        generator with its parameters at ``t``
+        (:func:`~lqgdesign.disturbances.scheduled_vibration_psd`), on the grid of
+        ``psds``: the spectrum that the night's series would have if nothing changed
+        after ``t``. ``analysis.og_bound(psd, night.loop, night.noise_var, [og])`` is then
+        the frozen-time bound at ``t``.
+
+        Parameters
+        ----------
+        t : float
+            Time in s, finite and >= 0 (schedules hold beyond their ends).
+
+        Returns
+        -------
+        (Psd, float)
+            The frozen PSD on tip and tilt (mas^2/Hz) and the true og at ``t``.
+        """
+        t = v.positive("t", t, allow_zero=True)
+        f = self.psds["atm"].freqs
+        a, w = self.schedules["atmosphere"](t), self.schedules["windshake"](t)
+        values = (a**2 * self.psds["atm"].values + w**2 * self.psds["windshake"].values
+                  + scheduled_vibration_psd(self.lines, t, f, fs=self.fs))
+        return Psd(f, values, self.fs), self.schedules["og"](t)
+
+    def tip_tilt_strehl(self, variance) -> np.ndarray:
+        """Strehl ratio at ``psf_wavelength`` for a tip-tilt jitter of ``variance`` mas^2 per
+        axis: :func:`lqgdesign.analysis.tip_tilt_strehl` on this night's telescope.
+
+        Parameters
+        ----------
+        variance : float or array_like
+            Residual tip-tilt variance per axis in mas^2, finite and >= 0; the result has
+            its shape.
+        """
+        return tip_tilt_strehl(variance, wavelength=self.psf_wavelength,
+                               diameter=self.diameter)
+
+
+def _named_night(night: str) -> dict:
+    """The schedules of a named night (see :func:`micado_night`)."""
+    lines = [ScheduledVibration.from_vibration(p) for p in micado_vibrations()]
+    each = MICADO_TOTAL_RMS / np.sqrt(len(lines))
+    spec = {"lines": lines, "windshake": 1.0, "atmosphere": 1.0, "og": 1.0}
+    if night == "default":
+        fan = lines[1]
+        width = 2 * fan.damping(0.0) * fan.freq(0.0)
+        lines[1] = ScheduledVibration(
+            [(0.0, fan.freq(0.0)), (MICADO_NIGHT_DURATION, fan.freq(0.0) + 3 * width)],
+            fan.damping, fan.rms_tip, fan.rms_tilt)
+        switch_on = [(70.0, 0.0), (70.1, each)]
+        lines.append(ScheduledVibration(118.0, MICADO_VIBRATION_DAMPING, switch_on, switch_on))
+        spec["windshake"] = [(40.0, 1.0), (50.0, 2.0)]
+    elif night == "og-drift":
+        spec["og"] = [(30.0, 1.0), (90.0, 2.0)]
+    return spec
+
+
+def micado_night(night: str = "default", *, duration=None, magnitude=MICADO_MAGNITUDE,
+                 seed=None, og=None, lines=None, windshake=None, atmosphere=None,
+                 equivalent_layer: bool = False, noise: PyramidNoise | None = None) -> Night:
+    """The MICADO tip-tilt case on a night whose conditions follow schedules.
+
+    The atmosphere, windshake and WFS noise of ``micado("atm+windshake+vibrations")``,
+    with every parameter a :class:`~lqgdesign.disturbances.Schedule` (a number, or
+    ``[(t_seconds, value), ...]`` piecewise linear, held beyond its ends)::
+
+        d_k = a(t_k) atm_k + w(t_k) windshake_k + sum_lines rms(t_k) x_k[0],  t_k = k / fs,
+
+    ``atm`` and ``windshake`` the stationary series of :func:`micado` (same seed, same
+    series), ``a`` and ``w`` their rms factors (the spectral shape is kept: only the rms
+    follows), and each line the damped rotation of
+    :mod:`lqgdesign.disturbances._night`, whose variance stays ``rms(t)^2`` however its
+    frequency and damping move. The true optical gain of frame k is ``og(t_k)``
+    (``Night.og``, for ``simulate(..., og=night.og)``).
+
+    The named nights (120 s each):
+
+    * ``"default"``: the events of issue 17's MICADO-like night. The lines of
+      :func:`micado` (20, 60 and 200 Hz, 42 / sqrt(3) = 24.2 mas rms per axis each,
+      damping 0.001), of which the 60 Hz one (a fan) drifts linearly by three line
+      widths (3 x 2 zeta f = 0.36 Hz) over the two minutes, from 0 s; a wind gust
+      doubles the windshake rms, ramping from 40 s to 50 s and held; and a 118 Hz line (a
+      cryocooler compressor) of the same rms and damping switches on at 70 s. It is
+      switched on over 0.1 s, not one frame: a compressor spins up, and a line appearing
+      at full amplitude within one frame is what the glitch detection of ``design()``
+      flags (a ramp of 10 frames or more is not). Events at 0, 40 and 70 s; og 1.
+    * ``"og-drift"``: the disturbance stationary (the :func:`micado` lines), the true
+      og 1 until 30 s, then ramping to 2 at 90 s and held (a pyramid's optical gain
+      drifting with seeing). Event at 30 s.
+    * ``"stationary"``: nothing changes (no event).
+
+    Parameters
+    ----------
+    night : str
+        One of :data:`MICADO_NIGHTS`. Default ``"default"``.
+    duration : float, optional
+        Length in s (finite, > 0, at most :data:`MICADO_MAX_DURATION`; at least 2
+        frames). Default None: :data:`MICADO_NIGHT_DURATION` (120 s). The schedules keep
+        their times; events after the end are dropped.
+    magnitude : float
+        Guide-star magnitude in the sensing band, finite and in [-5, 25]. Default 13.25.
+    seed : None, int or numpy.random.Generator
+        Source of the random draws, in the order atmosphere, windshake (those of
+        :func:`micado` with the same seed), then the lines.
+    og : float, list of (t_seconds, value) pairs or Schedule, optional
+        True optical-gain mismatch, in [1e-3, 1e3] at every time. Default: the night's.
+    lines : sequence of Vibration or ScheduledVibration, optional
+        The vibration lines (replacing the night's; an empty sequence for none), each
+        frequency in (0, 250) Hz and damping in (0, 1) at every time, rms >= 0 (0: off).
+        Default: the night's.
+    windshake : float, list of (t_seconds, value) pairs or Schedule, optional
+        rms factor of the windshake (>= 0; 1 is :func:`micado`'s windshake, 10 times the
+        atmospheric tilt rms). Default: the night's.
+    atmosphere : float, list of (t_seconds, value) pairs or Schedule, optional
+        rms factor of the atmospheric tilt (>= 0; seeing). Default: the night's.
+    equivalent_layer : bool
+        Use one layer at 9.79 m/s instead of the 35-layer profile. Default False.
+    noise : PyramidNoise or None
+        WFS noise model, with ``fs`` = 500 Hz. Default None: ``PyramidNoise()``.
+
+    Returns
+    -------
+    Night
+
+    Examples
+    --------
+    >>> from lqgdesign.scenarios import micado_night
+    >>> night = micado_night(seed=1)
+    >>> night.events
+    (0.0, 40.0, 70.0)
+    >>> night.d.shape, float(night.og.max())
+    ((60000, 2), 1.0)
+    """
+    if night not in MICADO_NIGHTS:
+        raise LqgDesignError(f"night must be one of {MICADO_NIGHTS}, got {night!r}")
+    spec = _named_night(night)
+    for key, value in (("lines", lines), ("windshake", windshake),
+                       ("atmosphere", atmosphere), ("og", og)):
+        if value is not None:
+            spec[key] = value
+    lo, hi = OG_LIMITS
+    scheds = {"atmosphere": Schedule.of(spec["atmosphere"], name="atmosphere", minimum=0.0),
+              "windshake": Schedule.of(spec["windshake"], name="windshake", minimum=0.0),
+              "og": Schedule.of(spec["og"], name="og", minimum=lo, maximum=hi)}
+    line_list = spec["lines"]
+    if isinstance(line_list, (str, bytes)) or not hasattr(line_list, "__iter__"):
+        raise LqgDesignError(f"lines must be a sequence of Vibration or ScheduledVibration, "
+                             f"got {line_list!r}")
+    line_list = _lines(line_list, MICADO_FS)
+    duration = MICADO_NIGHT_DURATION if duration is None else duration
+    n_steps = _n_steps(duration)
+    gen = v.rng(seed)
+    base = micado("atm+windshake", magnitude=magnitude, duration=duration, seed=gen,
+                  equivalent_layer=equivalent_layer, noise=noise)
+    fs = MICADO_FS
+    vib = scheduled_vibration_series(line_list, n_steps, fs=fs, seed=gen)
+    series = {"atm": scheduled_scale(base.components["atm"], scheds["atmosphere"], fs=fs),
+              "windshake": scheduled_scale(base.components["windshake"], scheds["windshake"],
+                                           fs=fs),
+              "vibrations": vib}
+    total = sum(series.values())
+    og_series = scheds["og"].sample(n_steps, fs=fs)
+    length = n_steps / fs
+    events = sorted({e for s in (*scheds.values(), *line_list) for e in s.events})
+    for arr in (*series.values(), total, og_series):
+        arr.setflags(write=False)
+    return Night(night, total, fs, base.loop, base.noise_var, og_series,
+                 tuple(e for e in events if e < length), length, base.magnitude,
+                 MappingProxyType(series), base.psds, MappingProxyType(scheds), tuple(line_list),
+                 base.wfs_wavelength, base.psf_wavelength, base.diameter, (2, 3), "mas")
 
 def _n_steps(duration) -> int:
     duration = v.positive("duration", duration)
