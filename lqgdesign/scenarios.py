@@ -48,7 +48,7 @@ from .disturbances._night import (
     scheduled_vibration_psd,
     scheduled_vibration_series,
 )
-from .disturbances._psd_series import fft_grid, grid_size, synthesize
+from .disturbances._psd_series import DEFAULT_GRID, fft_grid, grid_size, synthesize
 from .disturbances._schedule import Schedule
 from .disturbances._vibrations import MICADO_DAMPING as MICADO_VIBRATION_DAMPING
 from .disturbances._vibrations import MICADO_TOTAL_RMS, micado_vibrations, vibration_model
@@ -369,10 +369,13 @@ class Night:
         ``S_t(f) = a(t)^2 S_atm(f) + w(t)^2 S_windshake(f) + sum_lines S_line(f; t)``, with
         ``a`` and ``w`` the rms factors and ``S_line(f; t)`` the exact PSD of each line's
         generator with its parameters at ``t``
-        (:func:`~lqgdesign.disturbances.scheduled_vibration_psd`), on the grid of
-        ``psds``: the spectrum that the night's series would have if nothing changed
-        after ``t``. ``analysis.og_bound(psd, night.loop, night.noise_var, [og])`` is then
-        the frozen-time bound at ``t``.
+        (:func:`~lqgdesign.disturbances.scheduled_vibration_psd`): the spectrum that the
+        night's series would have if nothing changed after ``t``.
+        ``analysis.og_bound(psd, night.loop, night.noise_var, [og])`` is then the
+        frozen-time bound at ``t``. The table is on the grid ``j fs / 2^16`` of the
+        cepstral bound (:func:`lqgdesign.minimum_variance`), every other point or fewer
+        of the finer synthesis grid of ``psds`` for a night longer than 65 s: the bound
+        is the one of the full tables, and its cost does not grow with the night.
 
         Parameters
         ----------
@@ -385,9 +388,12 @@ class Night:
             The frozen PSD on tip and tilt (mas^2/Hz) and the true og at ``t``.
         """
         t = v.positive("t", t, allow_zero=True)
-        f = self.psds["atm"].freqs
+        # the synthesis grid j fs / M (M a power of two >= 2^16) holds the cepstral one
+        stride = max(1, (self.psds["atm"].freqs.size - 1) // (DEFAULT_GRID // 2))
+        f = self.psds["atm"].freqs[::stride]
         a, w = self.schedules["atmosphere"](t), self.schedules["windshake"](t)
-        values = (a**2 * self.psds["atm"].values + w**2 * self.psds["windshake"].values
+        values = (a**2 * self.psds["atm"].values[::stride]
+                  + w**2 * self.psds["windshake"].values[::stride]
                   + scheduled_vibration_psd(self.lines, t, f, fs=self.fs))
         return Psd(f, values, self.fs), self.schedules["og"](t)
 

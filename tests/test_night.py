@@ -166,10 +166,15 @@ def test_default_night_events_and_components():
     # the fan drifts three line widths; the 118 Hz line is off before 70 s, on after 70.1 s
     fan = night.lines[1]
     assert fan.freq(120.0) - fan.freq(0.0) == pytest.approx(3 * 2 * 0.001 * 60.0)
-    f = night.psds["atm"].freqs
-    k118 = np.argmin(np.abs(f - 118.0))
     before, _ = night.frozen(69.0)
     after, og = night.frozen(71.0)
+    f = after.freqs                  # the cepstral grid, every other point of the tables'
+    np.testing.assert_array_equal(f, night.psds["atm"].freqs[::2])
+    np.testing.assert_allclose(before.values[:, 0] - night.psds["atm"].values[::2, 0]
+                               - 4 * night.psds["windshake"].values[::2, 0],
+                               scheduled_vibration_psd(night.lines, 69.0, f, fs=FS)[:, 0],
+                               rtol=1e-9, atol=1e-12 * before.values.max())   # rounding
+    k118 = np.argmin(np.abs(f - 118.0))
     assert og == 1.0 and after.values[k118, 0] > 1e3 * before.values[k118, 0]
     np.testing.assert_allclose(after.values[k118], before.values[k118] + scheduled_vibration_psd(
         night.lines[3], 71.0, [f[k118]], fs=FS)[0], rtol=1e-9)

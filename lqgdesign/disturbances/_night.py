@@ -280,11 +280,14 @@ def scheduled_vibration_psd(lines, t, freqs, *, fs) -> np.ndarray:
     f = v.frequencies(freqs, fs)
     lines = _lines(lines, fs)
     t = _time(t)
-    zi = np.exp(-2j * np.pi * f / fs)
+    w = 2 * np.pi * f / fs
+    c1, c2 = np.cos(w), np.cos(2 * w)
     out = np.zeros((f.size, 2))
     for line in lines:
         a1, a2, sigma = _ar2(line.freq(t), line.damping(t), fs)
-        shape = (2.0 / fs) * sigma**2 / np.abs(1 - a1 * zi - a2 * zi * zi) ** 2
+        # |1 - a1 z^-1 - a2 z^-2|^2 on the unit circle, in real arithmetic
+        den = 1 + a1**2 + a2**2 + 2 * a1 * (a2 - 1) * c1 - 2 * a2 * c2
+        shape = (2.0 / fs) * sigma**2 / den
         out += shape[:, None] * np.array([line.rms_tip(t), line.rms_tilt(t)]) ** 2
     return out
 
