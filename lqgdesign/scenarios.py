@@ -439,14 +439,15 @@ def micado_night(night: str = "default", *, duration=None, magnitude=MICADO_MAGN
     with every parameter a :class:`~lqgdesign.disturbances.Schedule` (a number, or
     ``[(t_seconds, value), ...]`` piecewise linear, held beyond its ends)::
 
-        d_k = a(t_k) atm_k + w(t_k) windshake_k + sum_lines rms(t_k) x_k[0],  t_k = k / fs,
+        d_k = a(t_k) atm_k + w(t_k) windshake_k + sum_lines rms(t_k) u_k,  t_k = k / fs,
 
     ``atm`` and ``windshake`` the stationary series of :func:`micado` (same seed, same
     series), ``a`` and ``w`` their rms factors (the spectral shape is kept: only the rms
-    follows), and each line the damped rotation of
-    :mod:`lqgdesign.disturbances._night`, whose variance stays ``rms(t)^2`` however its
-    frequency and damping move. The true optical gain of frame k is ``og(t_k)``
-    (``Night.og``, for ``simulate(..., og=night.og)``).
+    follows), and ``u_k`` of each line the unit-variance AR(2) of a
+    :class:`~lqgdesign.disturbances.ScheduledVibration` (frozen at any time, the line of
+    :func:`micado`), whose variance stays 1 however its frequency and damping move. The
+    true optical gain of frame k is ``og(t_k)`` (``Night.og``, for
+    ``simulate(..., og=night.og)``).
 
     The named nights (120 s each):
 

@@ -63,7 +63,12 @@ class ScheduledVibration:
     """A vibration line whose frequency, damping and rms per axis follow schedules.
 
     Each field takes a number (constant) or a list of ``(t_seconds, value)`` pairs
-    (:meth:`Schedule.of`); the generator is the damped rotation of the module docstring.
+    (:meth:`Schedule.of`). Frozen at time ``t`` the line is
+    ``DisturbanceModel.vibration(freq(t), damping(t), rms(t))`` on each axis (the AR(2)
+    of the :func:`~lqgdesign.scenarios.micado` lines); in time each axis runs that AR(2)
+    in its input-normal realisation with the parameters of the frame, whose state keeps
+    unit covariance whatever the parameters do, so the variance of frame k is exactly
+    ``rms(k / fs)^2`` (:func:`scheduled_vibration_series`).
 
     Attributes
     ----------

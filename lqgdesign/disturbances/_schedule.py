@@ -37,16 +37,10 @@ class Schedule:
     Parameters
     ----------
     times : (n,) array
-        Knot times in s: finite, >= 0, strictly increasing, at least one.
+        Knot times in s: finite, >= 0, strictly increasing, at least one (stored
+        read-only).
     values : (n,) array
-        Value at each knot, finite.
-
-    Attributes
-    ----------
-    times : (n,) array
-        The knot times in s (read-only).
-    values : (n,) array
-        The knot values (read-only).
+        Value at each knot, finite (stored read-only).
 
     Examples
     --------
