@@ -238,34 +238,43 @@ def test_drift_fires_on_a_line_and_stays_quiet_on_a_stationary_record(micado):
         assert up.accepted
         return sup, up
 
-    def feed(sup, ctrl, d, start):
+    def feed(sup, ctrl, d, start, stop=False):
         # the new controller run from frame 0 (a swap without transient), fed to observe
-        # in 0.1 s chunks from `start` on; the times (s) at which it fired
+        # in 0.1 s chunks from `start` on; the times (s) at which it returned True
         r = lq.simulate(ctrl, d, loop, sc.noise_var, seed=9)
         fired = []
         for k in range(start, d.shape[0] - 49, 50):
             if sup.observe(lq.Telemetry(r.measurement[k:k + 50], r.command[k:k + 50],
                                         fs=FS)):
                 fired.append((k + 50) / FS)
+                if stop:
+                    return fired, _telemetry(r, loop, slice(k + 50 - N_WINDOW, k + 50))
         return fired
 
     # stationary: 18 s of the same night, no alarm (1 per hour is the design rate; the
     # measured rate is lower, none in two simulated hours)
     sup, up = supervised()
     assert feed(sup, up.controller, sc.d, 1000) == []
-    # a 118 Hz line of 2 mas rms switched on at 10 s: fires within 0.5 s (measured 0.1 s)
+    # a 118 Hz line of 2 mas rms switched on at 10 s: detected within 0.5 s (measured
+    # 0.1 s), dated to the start of the 0.5 s span that showed it, and the update is due
+    # drift_wait = 2.5 s of frames after that date
     sup, up = supervised()
     line = lq.DisturbanceModel.vibration(118.0, 0.001, 2.0, fs=FS)
     d = sc.d.copy()
     d[5000:] += np.column_stack([line.simulate(d.shape[0], seed=s)[:, 0]
                                  for s in (7, 8)])[5000:]
-    fired = feed(sup, up.controller, d, 1000)
-    assert len(fired) == 1 and 10.0 < fired[0] <= 10.5, fired
-    # held off until the next update, whose trigger is then "drift"
-    tel = _telemetry(run, loop)
+    assert len(feed(sup, up.controller, d, 1000)) == 1
+    sup, up = supervised()
+    fired, tel = feed(sup, up.controller, d, 1000, stop=True)
+    wait = lq.tune.DRIFT_WAIT
+    assert 10.0 + wait - 0.5 < fired[0] <= 10.5 + wait, fired
+    # the drift update designs from the frames since the change only
+    nxt = sup.update(tel, up.controller)
+    assert nxt.trigger == "drift" and "designed from the 1250 frames since the change" \
+        in nxt.reason, nxt.reason
+    # held off until the next update; the trigger of the one after is "scheduled"
     lost = np.ones(tel.n_steps, dtype=bool)
-    lost[100] = False                     # a skipped window: a quick update
-    assert sup.update(tel, up.controller, valid=lost).trigger == "drift"
+    lost[-100] = False                     # a skipped window: a quick update
     assert sup.update(tel, up.controller, valid=lost).trigger == "scheduled"
 
 

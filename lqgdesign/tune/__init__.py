@@ -31,6 +31,7 @@ from ._supervisor import (
     DRIFT_DOF_FACTOR,
     DRIFT_RATE,
     DRIFT_SPAN,
+    DRIFT_WAIT,
     OG_MAX_REL_STD,
     PROBE_COST,
     Supervisor,
@@ -40,9 +41,9 @@ from ._supervisor import (
 __all__ = [
     "CANDIDATE_DTYPE", "CHECK_POINTS", "COARSE_FUDGES", "COARSE_ORDERS", "Close",
     "DESIGN_HOLDOUT", "DESIGN_METHODS", "DESIGN_MIN_STEPS", "DRIFT_DOF_FACTOR", "DRIFT_RATE",
-    "DRIFT_SPAN", "Design", "HORIZON_TIMES", "HYBRID_GAIN_GRID", "HYBRID_LEAK", "HybridDesign",
-    "IntegratorTuning", "OG_MAX_REL_STD", "OPT_POINTS", "PILOT_ORDER", "PROBE_COST",
-    "ProbeDesign", "ROBUST_GRID_POINTS", "ROBUST_SCORE_POINTS", "RobustLqg", "Supervisor",
-    "Update", "best_integrator_gain", "design", "design_hybrid", "design_probe", "robust_lqg",
-    "tune_integrator",
+    "DRIFT_SPAN", "DRIFT_WAIT", "Design", "HORIZON_TIMES", "HYBRID_GAIN_GRID", "HYBRID_LEAK",
+    "HybridDesign", "IntegratorTuning", "OG_MAX_REL_STD", "OPT_POINTS", "PILOT_ORDER",
+    "PROBE_COST", "ProbeDesign", "ROBUST_GRID_POINTS", "ROBUST_SCORE_POINTS", "RobustLqg",
+    "Supervisor", "Update", "best_integrator_gain", "design", "design_hybrid", "design_probe",
+    "robust_lqg", "tune_integrator",
 ]

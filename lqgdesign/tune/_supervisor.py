@@ -100,13 +100,15 @@ from ._hybrid import HybridDesign
 from ._probe import design_probe
 from ._robust import check_og_range
 
-__all__ = ["DRIFT_DOF_FACTOR", "DRIFT_RATE", "DRIFT_SPAN", "OG_MAX_REL_STD", "PROBE_COST",
-           "Supervisor", "Update"]
+__all__ = ["DRIFT_DOF_FACTOR", "DRIFT_RATE", "DRIFT_SPAN", "DRIFT_WAIT", "OG_MAX_REL_STD",
+           "PROBE_COST", "Supervisor", "Update"]
 
 #: target rate of false drift alarms on a stationary record, per hour (``drift_rate``)
 DRIFT_RATE = 1.0
 #: seconds of measurements the drift statistic averages (``drift_span``)
 DRIFT_SPAN = 0.5
+#: seconds of frames after a detected change before the drift update (``drift_wait``)
+DRIFT_WAIT = 2.5
 #: the drift statistic's degrees of freedom estimated on the window are divided by this
 DRIFT_DOF_FACTOR = 3.0
 #: an og estimate whose standard error exceeds this fraction of it is not used
@@ -221,6 +223,10 @@ class Supervisor:
         Target false alarms per hour of the drift statistic (> 0).
     drift_span : float
         Seconds the drift statistic averages over (> 0).
+    drift_wait : float
+        Seconds of frames recorded after a detected change before the drift update is due
+        (> 0; at least a design's minimum, ``DESIGN_MIN_STEPS + delay`` frames), which
+        designs from those frames only (:meth:`observe`).
     design_options : mapping, optional
         Options passed to every :func:`design` (keys among ``orders``, ``fudges``,
         ``method``, ``refine``, ``holdout``, ``fine``, ``og_range``), e.g. a small search.
@@ -243,7 +249,7 @@ class Supervisor:
 
     def __init__(self, *, interval, window, latency=0.0, og_range=None, probe=None,
                  noise_var=None, margin=0.02, drift=True, drift_rate=DRIFT_RATE,
-                 drift_span=DRIFT_SPAN, design_options=None):
+                 drift_span=DRIFT_SPAN, drift_wait=DRIFT_WAIT, design_options=None):
         self.interval = v.positive("interval", interval)
         self.window = v.positive("window", window)
         self.latency = v.positive("latency", latency, allow_zero=True)
@@ -267,6 +273,7 @@ class Supervisor:
         self.drift = bool(drift)
         self.drift_rate = v.positive("drift_rate", drift_rate)
         self.drift_span = v.positive("drift_span", drift_span)
+        self.drift_wait = v.positive("drift_wait", drift_wait)
         if design_options is None:
             design_options = {}
         if not isinstance(design_options, Mapping):
@@ -281,8 +288,11 @@ class Supervisor:
         self.designs = None
         self.n_updates = 0
         self._m = None
-        self._drift_due = False
-        self._fired = False
+        self._drift_due = False      # observe() returned True since the last update
+        self._alarm = False          # the statistic exceeded its threshold
+        self._frames = 0             # frames fed to observe()
+        self._onset = None           # frame (observe's count) of the last change, or None
+        self._stat = None
         self._pred = None            # (sigma2, nu_span, nu_ref) of the controller running
         self._skip = 0               # frames observe() leaves out before testing again
         self._buffer = None          # the last span's y'^2, (n_span, n_modes), ring
@@ -326,7 +336,7 @@ class Supervisor:
         trigger = "first" if self.n_updates == 0 else ("drift" if self._drift_due
                                                         else "scheduled")
         self.n_updates += 1
-        self._drift_due = self._fired = False
+        self._drift_due = self._alarm = False
         m = telemetry.n_modes
         if self.loop is None:
             self._start(telemetry)
@@ -340,6 +350,14 @@ class Supervisor:
         fs, delay = self.loop.fs, self.loop.delay
         mats = controller_matrices(controller, fs=fs, n_modes=m)
         n = min(telemetry.n_steps, self._n_window)
+        notes = []
+        if self._onset is not None:
+            since = self._frames - self._onset
+            if since >= n:
+                self._onset = None           # a whole window since the change
+            elif since >= DESIGN_MIN_STEPS + delay:
+                n = since
+                notes.append(f"designed from the {n} frames since the change")
         y = telemetry.measurements.reshape(telemetry.n_steps, m)[-n:]
         u = telemetry.commands.reshape(telemetry.n_steps, m)[-n:]
         mask = mask[-n:]
@@ -354,7 +372,6 @@ class Supervisor:
                 trigger, f"window of {n} frames, fewer than the {DESIGN_MIN_STEPS + delay} "
                 "a design needs: window skipped, running controller kept")
         window = Telemetry(y, u, fs=fs, delay=delay)
-        notes = []
         try:
             self._estimate_og(window, notes)
             return self._redesign(window, mats, trigger, notes)
@@ -385,6 +402,7 @@ class Supervisor:
         if self._noise_var is not None:
             self._noise_var = v.per_mode("noise_var", self._noise_var, m)
         self.loop, self._m, self._n_window = Loop(fs, delay), m, n_window
+        self._n_wait = max(int(round(self.drift_wait * fs)), DESIGN_MIN_STEPS + delay)
         self.og_est = np.ones(m)
 
     def _estimate_og(self, window, notes):
@@ -553,7 +571,9 @@ class Supervisor:
             return
         fs = self.loop.fs
         n_span = max(int(round(self.drift_span * fs)), 2)
-        self._skip = int(round(self.latency * fs)) if accepted else 0
+        # an accepted controller takes over after latency; y shows its residual delay
+        # frames later
+        self._skip = int(round(self.latency * fs)) + 2 * self.loop.delay if accepted else 0
         cl = closed_loop_matrices(block, self.loop)
         if not cl.stable:
             return
@@ -575,6 +595,15 @@ class Supervisor:
     def observe(self, telemetry_chunk) -> bool:
         """Feed the newest frames; True when an early (drift) update is due.
 
+        When the statistic of the module docstring exceeds its threshold, the change is
+        dated to the start of the span that exceeded it, and the early update is due once
+        ``drift_wait`` seconds of frames (at least a design's minimum) have been recorded
+        since: the drift update, and the scheduled ones after it until a whole window has
+        passed, design from the frames since the change only (a window mostly of the old
+        conditions would give the old model). The frames are counted as they are fed, and
+        an update's window is taken to end at the last frame fed (as the simulator calls
+        them).
+
         Parameters
         ----------
         telemetry_chunk : Telemetry
@@ -584,16 +613,21 @@ class Supervisor:
         Returns
         -------
         bool
-            True once the statistic of the module docstring exceeds its threshold; then
-            False until the next :meth:`update`. Always False before the first update,
-            with ``drift=False``, or for a chunk at another rate, delay or number of modes.
+            True once per change (then False until the next :meth:`update`). Always False
+            before the first update, with ``drift=False``, or for a chunk at another rate,
+            delay or number of modes.
         """
         if not isinstance(telemetry_chunk, Telemetry):
             raise LqgDesignError("telemetry_chunk must be a lqgdesign.Telemetry, got "
                                  f"{type(telemetry_chunk).__name__}")
-        if self._pred is None or self._fired or self.loop is None:
-            return False
         ch = telemetry_chunk
+        self._frames += ch.n_steps
+        if self.loop is None or self._drift_due:
+            return False
+        if self._alarm:
+            return self._due()
+        if self._pred is None:
+            return False
         if (abs(ch.fs - self.loop.fs) > 1e-9 * self.loop.fs or ch.delay != self.loop.delay
                 or ch.n_modes != self._m):
             return False
@@ -620,10 +654,17 @@ class Supervisor:
             alpha = self.drift_rate * (ch.n_steps / self.loop.fs) / 3600.0 / self._m
             threshold = cache[ch.n_steps] = scipy.stats.f.isf(alpha, nu, nu_ref)
         stat = np.mean(buf, axis=0) / sigma2
+        self._stat = (stat, threshold)
         if np.any(stat > threshold):
-            self._fired = self._drift_due = True
-            return True
+            self._alarm, self._onset = True, self._frames - n_span
+            return self._due()
         return False
+
+    def _due(self) -> bool:
+        """After an alarm: True (once) when ``drift_wait`` has passed since the change."""
+        if self._frames - self._onset >= self._n_wait:
+            self._drift_due = True
+        return self._drift_due
 
 
 # ---------------------------------------------------------------------- helpers
