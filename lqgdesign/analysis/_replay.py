@@ -26,11 +26,11 @@ from __future__ import annotations
 import numpy as np
 
 from .. import _validate as v
+from .._linalg import stein
 from .._linsim import lsim
 from ..errors import LqgDesignError
 from ..loop import Loop, require_loop
 from ._closed_loop import closed_loop_matrices
-from ._variance import _white_noise_variance
 
 __all__ = ["replay_variance"]
 
@@ -75,7 +75,11 @@ def replay_variance(controller, pol, loop: Loop, noise_var, *, start: int = 0) -
     nv = v.per_mode("noise_var", noise_var, m, allow_zero=True)
     if not cl.stable:
         return np.full(m, np.inf)
-    r = lsim(*cl.block("r", "d"), p)[start:]
-    W = np.diag(nv)
-    return (np.mean(r**2, axis=0) - _white_noise_variance(*cl.block("r", "d"), W)
-            + _white_noise_variance(*cl.block("r", "w"), W))
+    A, B_d, C, D_d = cl.block("r", "d")
+    _, B_w, _, D_w = cl.block("r", "w")
+    r = lsim(A, B_d, C, D_d, p)[start:]
+    # the two H2 terms share A and C, and the Stein equation is linear in its right-hand
+    # side: one solve with B_d W B_d^T - B_w W B_w^T gives their difference
+    X = stein(A, (B_d * nv) @ B_d.T - (B_w * nv) @ B_w.T)
+    noise = np.diag(C @ X @ C.T + (D_d * nv) @ D_d.T - (D_w * nv) @ D_w.T)
+    return np.mean(r**2, axis=0) - noise
