@@ -40,3 +40,18 @@ def ratio_text(numerator, denominator, spec: str = ".3f") -> str:
 def not_available(*texts) -> bool:
     """Whether any of the formatted figures is ``n/a``."""
     return any(t == "n/a" for t in texts)
+
+
+def number_text(value, spec: str = ".3f") -> str:
+    """A figure formatted with ``spec``; ``"unstable"`` for ``+inf`` (a diverged run's
+    mean square, or a ratio of one), ``"n/a"`` for NaN, ``-inf`` or anything that is not a
+    number."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        return "n/a"
+    if x == np.inf:
+        return "unstable"
+    if not np.isfinite(x):
+        return "n/a"
+    return format(x, spec)
