@@ -37,7 +37,7 @@ from ._linsim import lsim
 from .analysis._closed_loop import closed_loop_matrices
 from .analysis._split import _actuated
 from .controllers._base import as_statespace, controller_matrices
-from .controllers._transfer import shadow_matrices
+from .controllers._transfer import shadow_matrices, telemetry_class
 from .errors import LqgDesignError, UnstableLoopWarning
 from .loop import Loop, require_loop
 from .probes import SineProbe
@@ -69,7 +69,7 @@ class SimulationResult:
         (shaped like ``d``); None otherwise.
     updates : read-only structured array or None
         With ``simulate(..., supervisor=...)``, one row per call of the supervisor's
-        ``update`` (dtype :func:`updates_dtype`): ``time`` (s, the end of the window
+        ``update``: ``time`` (s, the end of the window
         it was given), ``applied`` (s, the start of the frame from which the new controller
         ran the loop; NaN if it was not accepted or the run ended first), ``accepted``,
         ``trigger``, ``reason``, and per mode ``order``, ``fudge``, ``og_est``,
@@ -96,7 +96,7 @@ def _rms(series) -> np.ndarray:
         return np.sqrt(np.mean(x**2, axis=0))
 
 
-def updates_dtype(n_modes: int) -> np.dtype:
+def _updates_dtype(n_modes: int) -> np.dtype:
     """The dtype of :attr:`SimulationResult.updates` for ``n_modes`` modes."""
     sub = (int(n_modes),)
     return np.dtype([("time", "f8"), ("applied", "f8"), ("accepted", "?"),
@@ -475,8 +475,7 @@ def _supervised(controller, supervisor, loop, d, w, og_t, sat):
     Returns ``(r, u, y, updates)``; a diverging loop overflows quietly (the caller warns
     once) and the supervisor is no longer called once the record holds an overflow.
     """
-    from .telemetry import Telemetry  # not at the top: telemetry imports the simulator
-
+    telemetry_cls = telemetry_class()
     n_steps, m = d.shape
     fs, delay = loop.fs, loop.delay
     interval, window, latency, n_obs = _supervisor_times(supervisor, fs, delay)
@@ -495,7 +494,7 @@ def _supervised(controller, supervisor, loop, d, w, og_t, sat):
     due_at, busy_until, drift, sane = window, 0, False, True
 
     def telemetry(first, last):
-        return Telemetry(y[first:last], u[first:last], fs=fs, delay=delay)
+        return telemetry_cls(y[first:last], u[first:last], fs=fs, delay=delay)
 
     for k in range(n_steps):
         y[k] = og_t[k] * (d_seen[k] - u_hist[k]) + w[k]
@@ -545,8 +544,8 @@ def _supervised(controller, supervisor, loop, d, w, og_t, sat):
                 A, B, C, D = mats
                 step, x, running, shadow = np.block([[C, D], [A, B]]), xs, upd.controller, None
                 rows[-1]["applied"] = end / fs
-    table = np.array([tuple(row[f] for f in updates_dtype(m).names) for row in rows],
-                     dtype=updates_dtype(m))
+    table = np.array([tuple(row[f] for f in _updates_dtype(m).names) for row in rows],
+                     dtype=_updates_dtype(m))
     table.setflags(write=False)
     return r, u, y, table
 

@@ -29,6 +29,8 @@ when its command is the one applied.
 
 from __future__ import annotations
 
+import importlib
+
 import numpy as np
 
 from .. import _validate as v
@@ -138,9 +140,7 @@ def transfer_state(new, telemetry, *, rtc: bool = False, probe=None, start=0) ->
         telemetry's rate with as many channels as it has modes, or is a split
         controller; a probe of the wrong shape or at a frequency above fs/2.
     """
-    from ..telemetry import Telemetry  # not at the top: telemetry imports the simulator
-
-    if not isinstance(telemetry, Telemetry):
+    if not isinstance(telemetry, telemetry_class()):
         raise LqgDesignError(
             f"telemetry must be a lqgdesign.Telemetry, got {type(telemetry).__name__}")
     if not isinstance(rtc, (bool, np.bool_)):
@@ -167,6 +167,17 @@ def transfer_state(new, telemetry, *, rtc: bool = False, probe=None, start=0) ->
     for k in range(n_steps):
         x = A_o @ x + drive[k]
     return np.concatenate([x, u[-1]]) if rtc else x
+
+
+def telemetry_class():
+    """``lqgdesign.telemetry.Telemetry``, looked up when called.
+
+    ``telemetry/_container.py`` imports the simulator (for ``SimulationResult``), which
+    imports this module, so an import statement of the telemetry stage here or in the
+    simulator would close an import cycle; once ``SimulationResult`` lives apart from the
+    simulator this can be a plain import.
+    """
+    return importlib.import_module("lqgdesign.telemetry").Telemetry
 
 
 def _probe_samples(probe, n_steps, m, fs, start, shape):
