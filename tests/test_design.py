@@ -112,10 +112,24 @@ def test_design_fields_are_consistent(designs):
     assert d.noise_var[0] == pytest.approx(NOISE, rel=0.1)
     assert np.all(d.filter_noise_var <= d.noise_var)
     assert d.loop == lq.Loop(FS, 2)
-    # every coarse (order, fudge) pair was scored, the fine stages added more
+    # every coarse order was scored, the fine stages added more
     coarse = d.candidates[d.candidates["stage"] == "coarse"]
-    assert {(int(o), float(f)) for o, f in zip(coarse["order"], coarse["fudge"], strict=True)} \
-        == {(o, f) for o in ORDERS for f in FUDGES}
+    assert set(coarse["order"]) == set(ORDERS) and set(coarse["fudge"]) <= set(FUDGES)
+    # the coarse fudges are walked downhill to a grid minimum, not scanned: the scan of the
+    # whole grid, rebuilt from the public steps (subspace fit on the training part, noise
+    # removal, LQG, replay score) for the best coarse model, has its minimum at the same fudge
+    row = coarse[np.argmin(coarse["score"])]
+    pol = pol_record(true, 40)                    # the fixture's record of this case
+    data = (pol - pol.mean())[:, None]
+    n_train = N - int(round(DESIGN_HOLDOUT * N))
+    fit = lq.identify.subspace(data[:n_train], int(row["order"]), fs=FS,
+                               horizon=int(row["horizon"]))
+    info = lq.identify.remove_noise(fit.model, d.noise_var)
+    scan = [lq.analysis.replay_variance(lq.lqg(info.model, d.loop, info.noise_var, fudge=f),
+                                        data, d.loop, d.noise_var, start=n_train)[0]
+            for f in FUDGES]
+    assert FUDGES[int(np.argmin(scan))] == row["fudge"]
+    assert np.min(scan) == pytest.approx(row["score"], rel=1e-9)
     assert np.any(d.candidates["stage"] == "brent")
     text = d.summary()
     assert f"order {d.order}" in text and f"{d.fudge:.4g}" in text

@@ -646,12 +646,39 @@ class _Search:
         return s
 
     def evaluate(self, order, horizon, fudges, stage):
+        """Score the model of ``(order, horizon)`` at the grid minimum over ``fudges``.
+
+        The held-out score is unimodal in ``log(fudge)`` for a given model (too small a
+        fudge trusts the model's noise-free prediction too much, too large lets the
+        noise through), so the grid is walked instead of scanned: from the grid point
+        nearest the best fudge so far (1 at first) downhill to a grid point lower than
+        both its neighbours, 3 or 4 evaluations instead of the 11 of the default grid.
+        A start without a finite score scans the whole grid.
+        """
         if self.fit(order, horizon) is None:
             self.rows.append((order, self.horizon(order, horizon), 0, np.nan, np.inf, np.nan,
                               stage, np.nan))
             return
-        for f in fudges:
-            self.score(order, horizon, float(f), stage)
+        grid = [float(f) for f in fudges]
+        ref = self.best.fudge if self.best is not None else 1.0
+        i0 = int(np.argmin([abs(math.log(f / ref)) for f in grid]))
+        scores = {}
+
+        def at(i):
+            if i not in scores:
+                scores[i] = self.score(order, horizon, grid[i], stage)
+            return scores[i]
+
+        if len(grid) <= 3 or not np.isfinite(at(i0)):
+            for i in range(len(grid)):
+                at(i)
+            return
+        for step in (-1, 1):
+            i = i0
+            while 0 <= i + step < len(grid) and at(i + step) < scores[i]:
+                i += step
+            if i != i0:           # went downhill this way: the other side is uphill
+                return
 
     def brent(self, order, horizon, entry=None, refined=False, stage="brent", span=0.5):
         """Bounded Brent search of log10(fudge) within ``span`` decades of the best fudge."""
