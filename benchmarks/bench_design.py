@@ -8,18 +8,23 @@ Cases: synthetic POL records of 15 000 samples.
   five lines drawn in 5 to 50 Hz (damping 0.002 to 0.01, 4 to 6 mas each).
 
 For each case and each method (subspace, AR) it runs the default ``design()`` (noise
-variance estimated) and prints: the true residual variance of the designed controller
-on the true model over the minimum-variance bound, order, horizon, fudge, time, and the
-same ratio for the previous version of the toolbox (``--previous REV``, default the
-commit before the replay score, run in a subprocess on a ``git archive`` of REV; the
-same cases and seeds). Then it times ``identify.refine`` on order-20 AR and subspace
-models. The target of design() v2: ratio <= 1.03 on every case at order <= 64, each
-design under 60 s. On the 1 kHz cases it also prints what any AR model can reach: the
-AR(p) of the exact POL autocovariance (no estimation error) with its noise removed and
-the best fudge; at p = 64 it stays about 1.5 x the bound (docs/equations.md, "AR models at
-high frame rates").
+variance estimated) and prints: the true residual variance of the designed controller on the
+true model over the minimum-variance bound, order, horizon, fudge, time, and the same ratio
+for the previous version of the toolbox (``--previous REV``, default the commit before the
+replay score, run in a subprocess on a ``git archive`` of REV; the same cases and seeds),
+and the speed-up (the previous version's CPU time over this one's; CPU time, which is the
+wall time of a quiet machine with one BLAS thread, is less disturbed by other work on a
+shared machine). ``--previous 628e31c`` compares with the version before issue 17 (target of
+the issue: speed-up >= 3 at ratio <= 1.03). ``--n`` sets the record length (the supervisor's
+windows: 2500 to 5000 samples). Then it times ``identify.refine`` on order-20 AR and
+subspace models. The target of design() v2: ratio <= 1.03 on every case at order <= 64, each
+design under 60 s. On the 1 kHz cases it also prints what any AR model can reach: the AR(p)
+of the exact POL autocovariance (no estimation error) with its noise removed and the best
+fudge; at p = 64 it stays about 1.5 x the bound (docs/equations.md, "AR models at high frame
+rates").
 
-Run: ``python benchmarks/bench_design.py [--quick] [--previous REV | --no-previous]``.
+Run: ``python benchmarks/bench_design.py [--quick] [--previous REV | --no-previous] [--n N]
+[--methods subspace ar]``.
 """
 
 from __future__ import annotations
@@ -109,13 +114,13 @@ def run_cases(cases, methods):
         loop = lq.Loop(fs, 2)
         bound = lq.minimum_variance(true, loop, noise)[0]
         for method in methods:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             d = lq.design(pol, fs=fs, delay=2, method=method)
-            dt = time.perf_counter() - t0
+            dt, cpu = time.perf_counter() - t0, time.process_time() - c0
             got = lq.residual_variance(d.controller, true, loop, noise)[0]
             out[f"{name}|{method}"] = {"ratio": got / bound, "order": int(d.order),
                                        "horizon": int(getattr(d, "horizon", 0)),
-                                       "fudge": float(d.fudge), "time": dt}
+                                       "fudge": float(d.fudge), "time": dt, "cpu": cpu}
     return out
 
 
@@ -128,12 +133,13 @@ def previous_version(rev, cases, methods):
         subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
         names = json.dumps([c[0] for c in cases])
         res = subprocess.run([sys.executable, os.path.abspath(__file__), "--lib", tmp,
-                              "--json", names, "--methods", *methods],
+                              "--json", names, "--n", str(N), "--methods", *methods],
                              check=True, capture_output=True, text=True)
     return json.loads(res.stdout.strip().splitlines()[-1])
 
 
 def main():
+    global N
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="one 500 Hz and one 1 kHz case")
     ap.add_argument("--previous", default=PREVIOUS, help="git revision to compare with")
@@ -141,7 +147,9 @@ def main():
     ap.add_argument("--lib", help=argparse.SUPPRESS)
     ap.add_argument("--json", help=argparse.SUPPRESS)
     ap.add_argument("--methods", nargs="+", default=["subspace", "ar"])
+    ap.add_argument("--n", type=int, default=N, help="record length (samples)")
     args = ap.parse_args()
+    N = args.n
     if args.json:                          # the subprocess of previous_version
         wanted = set(json.loads(args.json))
         print(json.dumps(run_cases([c for c in CASES if c[0] in wanted], args.methods)))
@@ -152,15 +160,23 @@ def main():
     print(f"design(), default search, noise_var estimated; {N} samples; previous version "
           f"{'not run' if args.no_previous else args.previous}")
     print(f"{'case':>22} {'method':>8} {'ratio':>7} {'order':>5} {'horizon':>7} {'fudge':>8} "
-          f"{'time s':>7} {'prev ratio':>10} {'prev time':>9}")
-    worst = 0.0
+          f"{'time s':>7} {'cpu s':>6} {'prev ratio':>10} {'prev time':>9} {'prev cpu':>8} "
+          f"{'speed-up':>8}")
+    worst, speeds = 0.0, []
     for key, r in rows.items():
         name, method = key.split("|")
         p = prev.get(key)
-        pr = f"{p['ratio']:10.4f} {p['time']:9.1f}" if p else f"{'-':>10} {'-':>9}"
+        if p and "cpu" in p:
+            speeds.append(p["cpu"] / r["cpu"])
+        pr = (f"{p['ratio']:10.4f} {p['time']:9.1f} {p.get('cpu', np.nan):8.1f} "
+              f"{p.get('cpu', np.nan) / r['cpu']:8.2f}" if p
+              else f"{'-':>10} {'-':>9} {'-':>8} {'-':>8}")
         print(f"{name:>22} {method:>8} {r['ratio']:7.4f} {r['order']:5d} {r['horizon']:7d} "
-              f"{r['fudge']:8.3g} {r['time']:7.1f} {pr}")
+              f"{r['fudge']:8.3g} {r['time']:7.1f} {r['cpu']:6.1f} {pr}")
         worst = max(worst, r["ratio"])
+    if speeds:
+        print(f"CPU speed-up over {args.previous}: smallest {min(speeds):.2f}, median "
+              f"{np.median(speeds):.2f} (issue 17 target >= 3 against 628e31c)")
     slow = max(r["time"] for r in rows.values())
     print(f"worst ratio {worst:.4f} (target <= 1.03), slowest design {slow:.1f} s "
           "(target < 60 s)")
