@@ -155,15 +155,18 @@ def simulate(controller, d, loop: Loop, noise_var=0.0, *, noise=None, seed=None,
     1. a controller in shadow advances (fed ``y_k`` and ``u_k - s_k``, the applied command
        without the probe) and, ``latency`` after its update, takes over from the next
        frame on, with its shadow state;
-    2. every ``OBSERVE_PERIOD`` (0.1 s) ``supervisor.observe`` is given the
+    2. every ``OBSERVE_PERIOD`` (0.1 s, a mark) ``supervisor.observe`` is given the
        ``Telemetry`` of the frames since its last call (``og_est`` 1);
-    3. ``supervisor.update(window, running, valid=None)`` is called with the
-       ``Telemetry`` of the last ``window`` seconds (the commands include the probe;
-       ``og_est`` 1) and the controller running the loop: first at ``t = window``, then
-       ``interval`` after the previous update, or as soon as ``observe`` returned True
-       (with at least ``window`` recorded); the schedule restarts from every update.
-       The supervisor is busy for ``latency`` after an update: one falling due meanwhile
-       is made when it ends. An accepted update's controller starts from its ``state``
+    3. at a mark, right after ``observe``, ``supervisor.update(window, running,
+       valid=None)`` is called with the ``Telemetry`` of the last ``window`` seconds (the
+       commands include the probe; ``og_est`` 1) and the controller running the loop:
+       first at ``t = window``, then ``interval`` after the previous update, or as soon as
+       ``observe`` returned True (with at least ``window`` recorded); the schedule
+       restarts from every update. The supervisor is busy for ``latency`` after an
+       update: one falling due meanwhile is made at the first mark after it ends. Times
+       that are not on a mark are taken at the next mark, so every window ends at the
+       last frame ``observe`` was given. An accepted update's controller starts from its
+       ``state``
        (its state at the next frame, :func:`lqgdesign.controllers.transfer_state`) and
        runs in shadow for ``latency`` (rounded to frames); with ``latency`` 0 it takes
        over at the next frame. Its ``probe`` replaces the running one from the next
@@ -520,8 +523,9 @@ def _supervised(controller, supervisor, loop, d, w, og_t, sat):
         if not (np.all(np.isfinite(y[k])) and np.all(np.isfinite(uk))):
             sane = False                      # a diverged record: nothing left to supervise
             continue
-        if end % n_obs == 0:
-            drift = bool(supervisor.observe(telemetry(end - n_obs, end))) or drift
+        if end % n_obs:
+            continue                           # the supervisor acts on the 0.1 s marks
+        drift = bool(supervisor.observe(telemetry(end - n_obs, end))) or drift
         if end < window or end < busy_until or not (drift or end >= due_at):
             continue
         upd = supervisor.update(telemetry(end - window, end), running, valid=None)

@@ -187,6 +187,16 @@ def test_drift_trigger_restarts_the_schedule_and_waits_for_the_latency():
                                rtol=0, atol=1e-12)
     # the calls from the takeover on are given the LQG as the running controller
     assert [c[2] for c in sup.calls] == [INTEGRATOR, INTEGRATOR] + [lqg] * 5
+    # times off the 0.1 s marks: an update falls due at the next mark (1.25 s -> 1.3 s), a
+    # takeover happens at its frame (1.3 s + 0.25 s), every window ends at the last frame
+    # observe was given
+    sup = FixedSupervisor(interval=0.75, window=0.5, latency=0.25, controllers=[None, lqg])
+    run = lq.simulate(INTEGRATOR, d, LOOP, noise=w, supervisor=sup)
+    np.testing.assert_allclose(run.updates["time"], [0.5, 1.3, 2.1, 2.9, 3.7, 4.5, 5.3],
+                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(run.updates["applied"], [np.nan, 1.55] + [np.nan] * 5,
+                               rtol=0, atol=1e-12)
+    assert [c[0] for c in sup.calls] == [round(t * FS) for t in run.updates["time"]]
 
 
 def test_probe_runs_phase_continuous_and_unseen():
@@ -300,3 +310,35 @@ def test_bad_supervisor_refused():
 
     with pytest.raises(lq.LqgDesignError, match=r"state must be a finite \(1,\) array"):
         lq.simulate(INTEGRATOR, d, LOOP, noise=w, supervisor=BadState(window=0.5))
+
+
+def test_with_the_supervisor():
+    # lqgdesign.tune.Supervisor in the loop, from an integrator (a small search to keep the
+    # test short; margin 0 so that LQG-to-LQG swaps happen): the first update replaces the
+    # integrator, every swap is bumpless by the criterion (0.4 s after over 2 s
+    # before at most 1.5; measured 1.03 and 1.04 on this seed, 0.16 from the integrator),
+    # and after the first swap the residual variance is near the minimum-variance bound
+    # (measured 1.045 times it; 1.2 allows the 7 s estimate's scatter and a 4 s window's
+    # design)
+    n = 6000
+    d, w = draw(n, seed=2)
+    sup = lq.tune.Supervisor(interval=2.0, window=4.0, latency=0.5, margin=0.0,
+                             design_options={"orders": (6, 8), "fine": False})
+    run = lq.simulate(INTEGRATOR, d[:, 0], LOOP, noise=w[:, 0], supervisor=sup)
+    table = run.updates
+    np.testing.assert_allclose(table["time"], [4.0, 6.0, 8.0, 10.0, 12.0], rtol=0, atol=1e-12)
+    assert table["trigger"][0] == "first" and set(table["trigger"][1:]) <= {"scheduled", "drift"}
+    assert table["accepted"][0] and all(r for r in table["reason"])
+    took = table["accepted"] & (table["time"] + 0.5 <= n / FS - 0.4)
+    np.testing.assert_allclose(table["applied"][took], table["time"][took] + 0.5, rtol=0,
+                               atol=1e-12)
+    assert np.all(np.isnan(table["applied"][~table["accepted"]]))
+    assert np.all(table["order"][table["accepted"]] >= 1)
+    r = run.residual
+    for i, t in enumerate(table["applied"][took]):
+        k = int(round(t * FS))
+        ratio = rms(r[k:k + 200]) / rms(r[k - 1000:k])
+        assert ratio < (0.5 if i == 0 else 1.5)
+    first = int(round(table["applied"][0] * FS))
+    bound = lq.minimum_variance(MODEL, LOOP, NOISE_VAR)[0]
+    assert np.mean(r[first + 250:] ** 2) < 1.2 * bound
