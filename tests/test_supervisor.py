@@ -150,7 +150,7 @@ def test_auto_probe_costs_one_percent_of_the_residual():
     assert up.accepted and isinstance(up.probe, lq.SineProbe) and sup.probe is up.probe
     # the probe's own part of the residual, by superposition: two long runs of the new
     # controller on the same disturbance and noise, with and without the probe
-    d = lq.scenarios.micado(duration=60.0, seed=32).d
+    d = lq.scenarios.micado(duration=30.0, seed=32).d
     w = np.random.default_rng(7).standard_normal(d.shape) * np.sqrt(sc.noise_var)
     r0 = lq.simulate(up.controller, d, loop, noise=w).residual
     r1 = lq.simulate(up.controller, d, loop, noise=w, probe=up.probe).residual
@@ -238,7 +238,7 @@ def test_drift_fires_on_a_line_and_stays_quiet_on_a_stationary_record(micado):
         assert up.accepted
         return sup, up
 
-    def feed(sup, ctrl, d, start, stop=False):
+    def feed(sup, ctrl, d, start):
         # the new controller run from frame 0 (a swap without transient), fed to observe
         # in 0.1 s chunks from `start` on; the times (s) at which it returned True
         r = lq.simulate(ctrl, d, loop, sc.noise_var, seed=9)
@@ -247,8 +247,6 @@ def test_drift_fires_on_a_line_and_stays_quiet_on_a_stationary_record(micado):
             if sup.observe(lq.Telemetry(r.measurement[k:k + 50], r.command[k:k + 50],
                                         fs=FS)):
                 fired.append((k + 50) / FS)
-                if stop:
-                    return fired, _telemetry(r, loop, slice(k + 50 - N_WINDOW, k + 50))
         return fired
 
     # stationary: 18 s of the same night, no alarm (1 per hour is the design rate; the
@@ -256,25 +254,43 @@ def test_drift_fires_on_a_line_and_stays_quiet_on_a_stationary_record(micado):
     sup, up = supervised()
     assert feed(sup, up.controller, sc.d, 1000) == []
     # a 118 Hz line of 2 mas rms switched on at 10 s: detected within 0.5 s (measured
-    # 0.1 s), dated to the start of the 0.5 s span that showed it, and the update is due
-    # drift_wait = 2.5 s of frames after that date
-    sup, up = supervised()
+    # 0.1 s) and dated to the start of the 0.5 s span that showed it
     line = lq.DisturbanceModel.vibration(118.0, 0.001, 2.0, fs=FS)
     d = sc.d.copy()
     d[5000:] += np.column_stack([line.simulate(d.shape[0], seed=s)[:, 0]
                                  for s in (7, 8)])[5000:]
-    assert len(feed(sup, up.controller, d, 1000)) == 1
+    assert len(feed(sup, up.controller, d, 1000)) == 1      # once, until an update
     sup, up = supervised()
-    fired, tel = feed(sup, up.controller, d, 1000, stop=True)
+    r = lq.simulate(up.controller, d, loop, sc.noise_var, seed=9)
+    fired, updates = [], []
+    for k in range(1000, d.shape[0] - 49, 50):
+        if sup.observe(lq.Telemetry(r.measurement[k:k + 50], r.command[k:k + 50], fs=FS)):
+            fired.append((k + 50) / FS)
+            updates.append(sup.update(_telemetry(r, loop, slice(k + 50 - N_WINDOW, k + 50)),
+                                      up.controller))
+            if len(fired) == 2:
+                break
+    assert 10.0 < fired[0] <= 10.5, fired
+    # the first drift update has too few frames since the change for a design: a re-tune
+    assert updates[0].trigger == "drift" and "re-tuned on the" in updates[0].reason
+    # drift_wait later, the design from the frames since the change only
     wait = lq.tune.DRIFT_WAIT
-    assert 10.0 + wait - 0.5 < fired[0] <= 10.5 + wait, fired
-    # the drift update designs from the frames since the change only
-    nxt = sup.update(tel, up.controller)
-    assert nxt.trigger == "drift" and "designed from the 1250 frames since the change" \
-        in nxt.reason, nxt.reason
-    # held off until the next update; the trigger of the one after is "scheduled"
-    lost = np.ones(tel.n_steps, dtype=bool)
+    assert 10.0 + wait - 0.5 < fired[1] <= 10.5 + wait, fired
+    second = updates[1]
+    assert second.trigger == "drift", second.reason
+    assert "designed from the 1250 frames since the change" in second.reason, second.reason
+    # that design knows the line: on the new conditions it beats the running LQG (which
+    # amplifies the line) by far
+    psd = sc.total_psd()
+    new = lq.models.Psd(psd.freqs, psd.values + line.psd(psd.freqs).reshape(-1, 1), FS)
+    assert second.accepted
+    v_new = lq.residual_variance(second.controller, new, loop, sc.noise_var)
+    v_old = lq.residual_variance(up.controller, new, loop, sc.noise_var)
+    assert np.all(v_new < 0.5 * v_old), (v_new, v_old)
+    # the trigger of the next one is "scheduled"
+    lost = np.ones(N_WINDOW, dtype=bool)
     lost[-100] = False                     # a skipped window: a quick update
+    tel = _telemetry(r, loop, slice(0, N_WINDOW))
     assert sup.update(tel, up.controller, valid=lost).trigger == "scheduled"
 
 

@@ -59,8 +59,10 @@ mode, with the per-test level ``alpha = drift_rate T_chunk / (3600 n_modes)``
 (``T_chunk`` the chunk's duration): by the union bound the false alarms on a stationary
 record stay below ``drift_rate`` per hour (tests of overlapping spans are positively
 correlated, which makes the bound loose). After an update, no test runs until a full span
-of frames recorded under the controller of the prediction has been seen (``latency +
-drift_span`` s after an accepted update); after it fires, none until the next update.
+of frames recorded under the controller of the prediction has been seen (the running
+controller's prediction is kept until the swap, ``latency`` after an accepted update);
+after it fires, none until the next update. What follows a detection (a quick re-tune,
+then a design from the frames since the change) is described in :meth:`Supervisor.observe`.
 
 Measured on the MICADO case (tip and tilt, magnitude 13.25; the first update from 6 s
 of integrator telemetry with a 12-candidate search, then the accepted LQG run on the same
@@ -87,8 +89,8 @@ from .. import _validate as v
 from .._linsim import lsim
 from ..analysis import margins, open_loop, replay_variance
 from ..analysis._closed_loop import closed_loop_matrices
-from ..controllers import controller_matrices, hybrid, transfer_state
-from ..controllers._base import as_statespace
+from ..controllers import controller_matrices, hybrid, integrator, lqg, transfer_state
+from ..controllers._base import as_statespace, mode_matrices
 from ..errors import LqgDesignError, LqgDesignWarning
 from ..identify import optical_gain
 from ..loop import Loop
@@ -96,12 +98,12 @@ from ..models import DisturbanceModel
 from ..probes import SineProbe, probe_frames
 from ..telemetry import Telemetry
 from ._design import DESIGN_HOLDOUT, DESIGN_MIN_STEPS, Design, _input, _noise_var, design
-from ._hybrid import HybridDesign
+from ._hybrid import HYBRID_LEAK, HybridDesign
 from ._probe import design_probe
 from ._robust import check_og_range
 
 __all__ = ["DRIFT_DOF_FACTOR", "DRIFT_RATE", "DRIFT_SPAN", "DRIFT_WAIT", "OG_MAX_REL_STD",
-           "PROBE_COST", "Supervisor", "Update"]
+           "PROBE_COST", "RETUNE_GAINS", "Supervisor", "Update"]
 
 #: target rate of false drift alarms on a stationary record, per hour (``drift_rate``)
 DRIFT_RATE = 1.0
@@ -118,6 +120,8 @@ PROBE_COST = 0.01
 #: the precision at which :func:`design_probe` picks the frequency (the amplitude is then
 #: rescaled to :data:`PROBE_COST`; the frequency does not depend on the precision)
 _PROBE_PRECISION = 0.1
+#: integrator gains (leak :data:`HYBRID_LEAK`) among the candidates of a drift re-tune
+RETUNE_GAINS = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5)
 #: the options of :func:`design` a Supervisor may pass on (``design_options``)
 _DESIGN_OPTIONS = ("orders", "fudges", "method", "refine", "holdout", "fine", "og_range")
 #: the errors of a data fault inside an update: recorded, never raised
@@ -289,7 +293,8 @@ class Supervisor:
         self.n_updates = 0
         self._m = None
         self._drift_due = False      # observe() returned True since the last update
-        self._alarm = False          # the statistic exceeded its threshold
+        self._pending_full = False   # a re-tune was made: the drift design is still due
+        self._next = None            # (prediction, frame) of an accepted controller
         self._frames = 0             # frames fed to observe()
         self._onset = None           # frame (observe's count) of the last change, or None
         self._stat = None
@@ -336,7 +341,7 @@ class Supervisor:
         trigger = "first" if self.n_updates == 0 else ("drift" if self._drift_due
                                                         else "scheduled")
         self.n_updates += 1
-        self._drift_due = self._alarm = False
+        self._drift_due = False
         m = telemetry.n_modes
         if self.loop is None:
             self._start(telemetry)
@@ -350,7 +355,7 @@ class Supervisor:
         fs, delay = self.loop.fs, self.loop.delay
         mats = controller_matrices(controller, fs=fs, n_modes=m)
         n = min(telemetry.n_steps, self._n_window)
-        notes = []
+        notes, quick = [], None
         if self._onset is not None:
             since = self._frames - self._onset
             if since >= n:
@@ -358,6 +363,8 @@ class Supervisor:
             elif since >= DESIGN_MIN_STEPS + delay:
                 n = since
                 notes.append(f"designed from the {n} frames since the change")
+            elif trigger == "drift":
+                quick = since
         y = telemetry.measurements.reshape(telemetry.n_steps, m)[-n:]
         u = telemetry.commands.reshape(telemetry.n_steps, m)[-n:]
         mask = mask[-n:]
@@ -373,6 +380,12 @@ class Supervisor:
                 "a design needs: window skipped, running controller kept")
         window = Telemetry(y, u, fs=fs, delay=delay)
         try:
+            if quick is not None:
+                # too few frames since the change for a design: re-tune the running
+                # models now, re-design once drift_wait has passed (observe)
+                self._pending_full = True
+                return self._retune(window, mats, trigger, quick, notes)
+            self._pending_full = False
             self._estimate_og(window, notes)
             return self._redesign(window, mats, trigger, notes)
         except _FAULTS as exc:
@@ -483,6 +496,62 @@ class Supervisor:
         return self._update(new, True, trigger, why + _notes(notes), des, og, s_new,
                             state=state)
 
+    def _retune(self, window, mats, trigger, since, notes) -> Update:
+        """The drift update before a design is possible: per mode, the running model's
+        LQG at fudges 1 to 1e5 times its own and leaky integrators, scored by replaying
+        the window's POL and averaging over the ``since`` frames since the change; the best
+        of each mode (the running block among them) goes to the guard."""
+        loop1, m, og = self.loop, self._m, self.og_est.copy()
+        tel = Telemetry(window.measurements, window.commands, fs=loop1.fs, delay=loop1.delay,
+                        og_est=og)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", LqgDesignWarning)
+            data, _, _, _ = _input(tel, None, None)
+        nv = (_noise_var(data, loop1.fs, None) if self._noise_var is None
+              else self._noise_var / og**2)
+        start = max(data.shape[0] - since, 0)
+        running = _scaled(mats, og, loop1.fs)
+        s_run = _score(running, data, loop1, nv, start)
+        run_mats = controller_matrices(running)
+        blocks, order, fudge, what = [], np.zeros(m, dtype=np.int64), np.full(m, np.nan), []
+        for i in range(m):
+            cands = [(as_statespace(*mode_matrices(*run_mats, i), loop1.fs), "running", 0,
+                      np.nan)]
+            if self.designs is not None:
+                des = self.designs[i]
+                for k in range(1, 11):
+                    f = des.fudge * 10 ** (k / 2)
+                    try:
+                        cands.append((lqg(des.model, loop1, des.filter_noise_var, fudge=f),
+                                      f"fudge {f:.3g}", des.order, f))
+                    except _FAULTS:
+                        continue
+            for g in RETUNE_GAINS:
+                cands.append((integrator(g, fs=loop1.fs, leak=HYBRID_LEAK),
+                              f"integrator {g:g}", 0, np.nan))
+            scores = [float(_score(c, data[:, [i]], loop1, nv[i], start)[0])
+                      for c, *_ in cands]
+            best = int(np.argmin(scores))
+            ctrl, label, order[i], fudge[i] = cands[best]
+            blocks.append(ctrl)
+            what.append(f"mode {i} {label}")
+        block = hybrid(blocks)
+        s_new = _score(block, data, loop1, nv, start)
+        new_sum, run_sum = float(np.sum(s_new)), float(np.sum(s_run))
+        head = f"re-tuned on the {since} frames since the change ({', '.join(what)})"
+        scores = f"score new {new_sum:.4g} vs running {run_sum:.4g}"
+        if not (np.isfinite(new_sum) and (not np.isfinite(run_sum)
+                                          or new_sum < (1 - self.margin) * run_sum)):
+            return self._update(None, False, trigger, f"refused: {head}; {scores}"
+                                + _notes(notes), None, og, s_run, order=order, fudge=fudge)
+        new = _scaled(controller_matrices(block), 1.0 / og, loop1.fs)
+        state = self._state(new, window, _scaled(mats, np.ones(m), loop1.fs), notes)
+        # no prediction for it: the window is mostly of the old conditions (the design
+        # due drift_wait after the change makes the next one)
+        self._pred, self._next, self._buffer = None, None, None
+        return self._update(new, True, trigger, f"accepted: {head}; {scores}" + _notes(notes),
+                            None, og, s_new, state=state, order=order, fudge=fudge)
+
     def _design_mode(self, pol, nv, i) -> Design:
         """``design()`` of one mode, warm-started from its running design when possible."""
         options = dict(self._options)
@@ -546,9 +615,12 @@ class Supervisor:
         og = np.ones(m) if self.og_est is None else self.og_est.copy()
         return self._update(None, False, trigger, reason, None, og, np.full(m, np.nan))
 
-    def _update(self, ctrl, accepted, trigger, reason, des, og, predicted, *, state=None):
+    def _update(self, ctrl, accepted, trigger, reason, des, og, predicted, *, state=None,
+                order=None, fudge=None):
         m = og.size
-        if des is None:
+        if order is not None:
+            order, fudge = np.array(order, dtype=np.int64), np.array(fudge, dtype=float)
+        elif des is None:
             order, fudge = np.zeros(m, dtype=np.int64), np.full(m, np.nan)
         else:
             parts = [des] if isinstance(des, Design) else list(des.designs)
@@ -566,43 +638,58 @@ class Supervisor:
     def _predict(self, block, data, *, accepted=False):
         """The drift statistic's prediction for the controller ``block`` (on y / og_est),
         from its replay on the window's POL (module docstring)."""
-        self._pred, self._buffer, self._filled, self._pos = None, None, 0, 0
+        pred = self._prediction(block, data)
+        self._next = None
+        if accepted and self._pred is not None:
+            # the running controller goes on until the swap, latency later; y shows the
+            # new one's residual delay frames after that
+            at = self._frames + int(round(self.latency * self.loop.fs)) + 2 * self.loop.delay
+            self._next = (pred, at)
+        else:
+            self._pred, self._buffer, self._filled, self._pos = pred
+        self._skip = (int(round(self.latency * self.loop.fs)) + 2 * self.loop.delay
+                      if accepted and self._next is None else 0)
+
+    def _prediction(self, block, data):
+        """``(pred, buffer, filled, pos)`` of the drift statistic for ``block``."""
+        none = (None, None, 0, 0)
         if not self.drift:
-            return
-        fs = self.loop.fs
-        n_span = max(int(round(self.drift_span * fs)), 2)
-        # an accepted controller takes over after latency; y shows its residual delay
-        # frames later
-        self._skip = int(round(self.latency * fs)) + 2 * self.loop.delay if accepted else 0
+            return none
+        n_span = max(int(round(self.drift_span * self.loop.fs)), 2)
         cl = closed_loop_matrices(block, self.loop)
         if not cl.stable:
-            return
+            return none
         yr = lsim(*cl.block("y", "d"), data)[data.shape[0] // 4:]
         if yr.shape[0] < 4 * n_span:
-            return
+            return none
         sigma2 = np.mean(yr**2, axis=0)
         if not np.all(np.isfinite(sigma2) & (sigma2 > 0)):
-            return
+            return none
         lags = min(2 * n_span, yr.shape[0] - 1)
         rho = _autocorrelation(yr, lags)
         # the window's rho misses much of the slow residual's correlation (measured: the
         # degrees of freedom of a stationary hour are 0.5 to 1 times the window's
         # estimate): divided by DRIFT_DOF_FACTOR
-        self._pred = (sigma2, _dof(rho, n_span) / DRIFT_DOF_FACTOR,
-                      _dof(rho, yr.shape[0]) / DRIFT_DOF_FACTOR, {})
-        self._buffer = np.zeros((n_span, sigma2.size))
+        pred = (sigma2, _dof(rho, n_span) / DRIFT_DOF_FACTOR,
+                _dof(rho, yr.shape[0]) / DRIFT_DOF_FACTOR, {})
+        return pred, np.zeros((n_span, sigma2.size)), 0, 0
 
     def observe(self, telemetry_chunk) -> bool:
         """Feed the newest frames; True when an early (drift) update is due.
 
         When the statistic of the module docstring exceeds its threshold, the change is
-        dated to the start of the span that exceeded it, and the early update is due once
-        ``drift_wait`` seconds of frames (at least a design's minimum) have been recorded
-        since: the drift update, and the scheduled ones after it until a whole window has
-        passed, design from the frames since the change only (a window mostly of the old
-        conditions would give the old model). The frames are counted as they are fed, and
-        an update's window is taken to end at the last frame fed (as the simulator calls
-        them).
+        dated to the start of the span that showed it and observe returns True: the drift
+        update that follows has too few frames since the change for a design, and re-tunes
+        the running models instead (per mode, the running model's LQG at fudges 1 to 1e5
+        times its own, and leaky integrators of gains :data:`RETUNE_GAINS`, scored on the
+        frames since the change; the guard as for a design), which stops a controller that
+        amplifies a new line within the latency. Once ``drift_wait`` seconds of frames have
+        been recorded since the change, observe returns True again, and that update, and the
+        scheduled ones after it until a whole window has passed, design from the frames
+        since the change only (a window mostly of the old conditions would give the old
+        model). Frames are counted as they are fed, and an update's window is taken to end
+        at the last frame fed (as the simulator calls them). Between an accepted update and
+        the swap (``latency``) the running controller's prediction goes on being tested.
 
         Parameters
         ----------
@@ -613,19 +700,25 @@ class Supervisor:
         Returns
         -------
         bool
-            True once per change (then False until the next :meth:`update`). Always False
-            before the first update, with ``drift=False``, or for a chunk at another rate,
-            delay or number of modes.
+            True when an early update is due (then False until the next :meth:`update`).
+            Always False before the first update, with ``drift=False``, or for a chunk at
+            another rate, delay or number of modes.
         """
         if not isinstance(telemetry_chunk, Telemetry):
             raise LqgDesignError("telemetry_chunk must be a lqgdesign.Telemetry, got "
                                  f"{type(telemetry_chunk).__name__}")
         ch = telemetry_chunk
+        if self._next is not None and self._frames >= self._next[1]:
+            # the accepted controller has taken over: its prediction from now on
+            self._pred, self._buffer, self._filled, self._pos = self._next[0]
+            self._next = None
         self._frames += ch.n_steps
         if self.loop is None or self._drift_due:
             return False
-        if self._alarm:
-            return self._due()
+        if self._pending_full:
+            if self._frames - self._onset >= self._n_wait:
+                self._pending_full, self._drift_due = False, True
+            return self._drift_due
         if self._pred is None:
             return False
         if (abs(ch.fs - self.loop.fs) > 1e-9 * self.loop.fs or ch.delay != self.loop.delay
@@ -656,15 +749,9 @@ class Supervisor:
         stat = np.mean(buf, axis=0) / sigma2
         self._stat = (stat, threshold)
         if np.any(stat > threshold):
-            self._alarm, self._onset = True, self._frames - n_span
-            return self._due()
+            self._onset, self._drift_due = self._frames - n_span, True
+            return True
         return False
-
-    def _due(self) -> bool:
-        """After an alarm: True (once) when ``drift_wait`` has passed since the change."""
-        if self._frames - self._onset >= self._n_wait:
-            self._drift_due = True
-        return self._drift_due
 
 
 # ---------------------------------------------------------------------- helpers
