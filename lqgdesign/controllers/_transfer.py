@@ -139,6 +139,30 @@ def transfer_state(new, telemetry, *, rtc: bool = False, probe=None, start=0) ->
         ``telemetry`` is not a ``Telemetry``; ``new`` is not a controller at the
         telemetry's rate with as many channels as it has modes, or is a split
         controller; a probe of the wrong shape or at a frequency above fs/2.
+
+    Notes
+    -----
+    A controller read from a file (:func:`lqgdesign.controllers.load`) is
+    ``from_rtc_form`` of the file's matrices, whose state ``x_k`` is the file's RTC state
+    ``s_{k-1}``: ``transfer_state(file.controller, telemetry)`` is the state to load into
+    the RTC before frame ``N``.
+
+    Examples
+    --------
+    An LQG about to take over from an integrator: its command buffer
+    ``u_{N-1}, u_{N-2}`` holds the integrator's last commands.
+
+    >>> import lqgdesign as lq
+    >>> loop = lq.Loop(500.0, delay=2)
+    >>> model = lq.DisturbanceModel.vibration(20.0, 0.05, 10.0, fs=500.0)
+    >>> run = lq.simulate(lq.integrator(0.4, fs=500.0), model.simulate(2000, seed=1),
+    ...                   loop, 0.1, seed=2)
+    >>> tel = lq.Telemetry.from_simulation(run, loop)
+    >>> x = lq.controllers.transfer_state(lq.lqg(model, loop, 0.1), tel)
+    >>> x.shape
+    (4,)
+    >>> bool(x[2] == tel.commands[-1] and x[3] == tel.commands[-2])
+    True
     """
     if not isinstance(telemetry, telemetry_class()):
         raise LqgDesignError(
