@@ -166,12 +166,16 @@ def simulate(controller, d, loop: Loop, noise_var=0.0, *, noise=None, seed=None,
        update: one falling due meanwhile is made at the first mark after it ends. Times
        that are not on a mark are taken at the next mark, so every window ends at the
        last frame ``observe`` was given. An accepted update's controller starts from its
-       ``state``
-       (its state at the next frame, :func:`lqgdesign.controllers.transfer_state`) and
-       runs in shadow for ``latency`` (rounded to frames); with ``latency`` 0 it takes
-       over at the next frame. Its ``probe`` replaces the running one from the next
-       frame on (a ``SineProbe``'s phase is referred to frame 0 of the run, so it stays
-       continuous); before the first update the supervisor's ``probe`` runs.
+       ``state`` (its state at the next frame,
+       :func:`lqgdesign.controllers.transfer_state`; zeros if None) and runs in shadow
+       for ``latency`` (rounded to frames); with ``latency`` 0 it takes over at the next
+       frame. The update's ``probe`` replaces the running one from the next frame on (a
+       ``SineProbe``'s phase is referred to frame 0 of the run, so it stays continuous);
+       before the first update the supervisor's ``probe`` runs.
+
+    The running controller keeps its own command in its memory (as without a
+    supervisor, no anti-windup under ``saturation``); one in shadow remembers the
+    applied command (clipped) without the probe.
 
     Examples
     --------
