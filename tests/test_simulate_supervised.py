@@ -342,3 +342,16 @@ def test_with_the_supervisor():
     first = int(round(table["applied"][0] * FS))
     bound = lq.minimum_variance(MODEL, LOOP, NOISE_VAR)[0]
     assert np.mean(r[first + 250:] ** 2) < 1.2 * bound
+
+
+def test_diverging_loop_stops_the_supervision_not_the_run():
+    # an unstable integrator (gain 1.9 with a 2-frame delay): the record overflows, the
+    # supervisor is not called on it again (a Telemetry refuses inf) and the run ends with
+    # the simulator's one warning
+    d, w = draw(4000, seed=1)
+    sup = FixedSupervisor(interval=0.5, window=0.5)
+    with pytest.warns(lq.UnstableLoopWarning, match="diverged"):
+        run = lq.simulate(lq.integrator(1.9, fs=FS), d, LOOP, noise=w, supervisor=sup)
+    assert not np.all(np.isfinite(run.residual))
+    last = sup.observed[-1][0]
+    assert last < 4000 and np.all(np.isfinite(run.measurement[:last]))
