@@ -603,7 +603,8 @@ def _draw_og(ax, summary, updates, night, run, shown):
         ax.text(0.5, 0.5, "no update", transform=ax.transAxes, ha="center", va="center")
     ax.set_ylabel("optical gain")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7, loc="upper left", ncols=4)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7, loc="upper left", ncols=4)
 
 
 def _og_figure(summary, updates, night, run):
