@@ -411,9 +411,9 @@ class Night:
                                diameter=self.diameter)
 
 
-def _named_night(night: str) -> dict:
+def _named_night(night: str, damping: float) -> dict:
     """The schedules of a named night (see :func:`micado_night`)."""
-    lines = [ScheduledVibration.from_vibration(p) for p in micado_vibrations()]
+    lines = [ScheduledVibration.from_vibration(p) for p in micado_vibrations(damping=damping)]
     each = MICADO_TOTAL_RMS / np.sqrt(len(lines))
     spec = {"lines": lines, "windshake": 1.0, "atmosphere": 1.0, "og": 1.0}
     if night == "default":
@@ -423,7 +423,7 @@ def _named_night(night: str) -> dict:
             [(0.0, fan.freq(0.0)), (MICADO_NIGHT_DURATION, fan.freq(0.0) + 3 * width)],
             fan.damping, fan.rms_tip, fan.rms_tilt)
         switch_on = [(70.0, 0.0), (70.1, each)]
-        lines.append(ScheduledVibration(118.0, MICADO_VIBRATION_DAMPING, switch_on, switch_on))
+        lines.append(ScheduledVibration(118.0, damping, switch_on, switch_on))
         spec["windshake"] = [(40.0, 1.0), (50.0, 2.0)]
     elif night == "og-drift":
         spec["og"] = [(30.0, 1.0), (90.0, 2.0)]
@@ -432,6 +432,7 @@ def _named_night(night: str) -> dict:
 
 def micado_night(night: str = "default", *, duration=None, magnitude=MICADO_MAGNITUDE,
                  seed=None, og=None, lines=None, windshake=None, atmosphere=None,
+                 vibration_damping: float = MICADO_VIBRATION_DAMPING,
                  equivalent_layer: bool = False, noise: PyramidNoise | None = None) -> Night:
     """The MICADO tip-tilt case on a night whose conditions follow schedules.
 
@@ -453,8 +454,9 @@ def micado_night(night: str = "default", *, duration=None, magnitude=MICADO_MAGN
 
     * ``"default"``: the events of issue 17's MICADO-like night. The lines of
       :func:`micado` (20, 60 and 200 Hz, 42 / sqrt(3) = 24.2 mas rms per axis each,
-      damping 0.001), of which the 60 Hz one (a fan) drifts linearly by three line
-      widths (3 x 2 zeta f = 0.36 Hz) over the two minutes, from 0 s; a wind gust
+      damping ``vibration_damping``), of which the 60 Hz one (a fan) drifts linearly by
+      three line widths (3 x 2 zeta f: 0.36 Hz at damping 0.001) over the two minutes,
+      from 0 s; a wind gust
       doubles the windshake rms, ramping from 40 s to 50 s and held; and a 118 Hz line (a
       cryocooler compressor) of the same rms and damping switches on at 70 s. It is
       switched on over 0.1 s, not one frame: a compressor spins up, and a line appearing
@@ -489,6 +491,11 @@ def micado_night(night: str = "default", *, duration=None, magnitude=MICADO_MAGN
         atmospheric tilt rms). Default: the night's.
     atmosphere : float, list of (t_seconds, value) pairs or Schedule, optional
         rms factor of the atmospheric tilt (>= 0; seeing). Default: the night's.
+    vibration_damping : float
+        Damping ratio of the named night's lines, in (0, 1) (not used with ``lines``).
+        Default 0.001, :func:`micado`'s. At the default magnitude the frozen-time bound
+        of the default night is 16 mas^2 per axis before the 118 Hz line and 42 to 45
+        after it with 0.001; 75 to 78 and 200 to 210 with 0.005.
     equivalent_layer : bool
         Use one layer at 9.79 m/s instead of the 35-layer profile. Default False.
     noise : PyramidNoise or None
@@ -509,7 +516,10 @@ def micado_night(night: str = "default", *, duration=None, magnitude=MICADO_MAGN
     """
     if night not in MICADO_NIGHTS:
         raise LqgDesignError(f"night must be one of {MICADO_NIGHTS}, got {night!r}")
-    spec = _named_night(night)
+    damping = v.positive("vibration_damping", vibration_damping)
+    if damping >= 1:
+        raise LqgDesignError(f"vibration_damping must be in (0, 1), got {vibration_damping!r}")
+    spec = _named_night(night, damping)
     for key, value in (("lines", lines), ("windshake", windshake),
                        ("atmosphere", atmosphere), ("og", og)):
         if value is not None:

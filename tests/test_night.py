@@ -179,6 +179,10 @@ def test_default_night_events_and_components():
     np.testing.assert_allclose(after.values[k118], before.values[k118] + scheduled_vibration_psd(
         night.lines[3], 71.0, [f[k118]], fs=FS)[0], rtol=1e-9)
     assert night.tip_tilt_strehl(0.0) == pytest.approx(1.0)
+    # the named night's lines take vibration_damping, the fan still drifting three widths
+    wide = micado_night(duration=0.1, seed=0, vibration_damping=0.005).lines
+    assert [ln.damping(0.0) for ln in wide] == [0.005] * 4
+    assert wide[1].freq(120.0) - wide[1].freq(0.0) == pytest.approx(3 * 2 * 0.005 * 60.0)
 
 
 def test_frozen_bound_of_the_stationary_night_is_the_micado_bound():
@@ -268,6 +272,8 @@ def test_after_events_by_hand():
     (lambda: micado_night(atmosphere=np.nan), "atmosphere must be finite"),
     (lambda: micado_night(og=[(0.0, 1.0), (5.0, 0.0)]), r"og must stay in \[0.001, 1000\]"),
     (lambda: micado_night(duration=0.0), "duration must be"),
+    (lambda: micado_night(vibration_damping=1.0), r"vibration_damping must be in \(0, 1\)"),
+    (lambda: micado_night(vibration_damping=0.0), "vibration_damping must be finite and > 0"),
     (lambda: ScheduledVibration(20.0, [(0.0, 0.5), (1.0, 1.0)], 1.0, 1.0),
      r"damping must stay in \(0, 1\)"),
     (lambda: ScheduledVibration(20.0, 0.01, [(0.0, 1.0), (1.0, -2.0)], 1.0),
