@@ -9,10 +9,17 @@ Commands:
   against the bound;
 * ``simulate CONTROLLER --scenario micado:CASE -o RUN``: a closed-loop run saved as
   telemetry (``CONTROLLER`` may be ``integrator:GAIN[:LEAK]``);
+* ``redesign TELEMETRY --previous CONTROLLER -o NEW``: the supervisor's update from the
+  latest telemetry dump and the running controller's file (warm-started from its header's
+  order, horizon and fudge); NEW, with the state for a bumpless switch, is written only
+  when the guard accepts it, and the verdict is one line on stdout;
+* ``supervise --scenario micado:night -o RUN``: a simulated night with the supervisor in
+  the loop (the updates table, the telemetry, the residual against the frozen-time bound);
 * ``study NAME``: a script of the source tree's ``studies/`` folder.
 
-Exit codes: 0 on success, 2 on bad arguments or input (one line naming the problem on
-stderr, no traceback), 1 on anything else (an interruption included).
+Exit codes: 0 on success (for ``redesign``, whether or not the guard swaps), 2 on bad
+arguments or input (one line naming the problem on stderr, no traceback), 1 on anything
+else (an interruption included).
 
 Every argument and every output path is checked before the work starts (an output must
 end in its suffix, lie in a writable folder, not be a folder, and differ from every input
@@ -27,6 +34,8 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib.util
+import io
+import json
 import os
 import shlex
 import stat
@@ -37,20 +46,22 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+from astropy.io import fits
 from matplotlib.backend_bases import FigureCanvasBase
 from tqdm import tqdm
 
 from . import analysis, controllers, demo, identify, report, scenarios, tune
-from ._files import file_sha256
+from ._files import array_digest, atomic_write, file_sha256
 from ._simulate import simulate, simulate_split
 from ._version import VERSION
 from .actuator import Actuator
 from .analysis._og import OG_LIMITS
+from .controllers import _files as _controller_files
 from .disturbances._wfs_noise import MAGNITUDE_RANGE
 from .errors import LqgDesignError, LqgDesignWarning, UnstableError
 from .identify import noise_variance
 from .loop import Loop
-from .report import save_figure
+from .report import save_csv, save_figure
 from .report._numbers import NOT_AVAILABLE_NOTE, not_available, ratio_text, rms_text
 from .scenarios import MICADO_MAGNITUDE
 from .telemetry import PLAIN_SUFFIXES, Telemetry, load_plain_telemetry
@@ -180,13 +191,62 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="a closed-loop run on a scenario, saved as telemetry")
     p.add_argument("controller", help="controller file, or integrator:GAIN[:LEAK]")
     p.add_argument("--scenario", required=True, help="micado:CASE, CASE one of atm, "
-                   "atm+windshake, atm+windshake+vibrations")
+                   "atm+windshake, atm+windshake+vibrations, or a night: night, "
+                   "night-og-drift, night-stationary")
     p.add_argument("--magnitude", type=float, default=MICADO_MAGNITUDE)
     p.add_argument("--og", type=float, default=1.0, help="true optical-gain mismatch")
     p.add_argument("--duration", type=float, default=30.0, help="seconds")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("-o", "--output", required=True, help="telemetry file (.fits or .npz)")
     p.set_defaults(run=_simulate)
+
+    p = sub.add_parser("redesign", help="the supervisor's warm-started update from the latest "
+                       "telemetry and the running controller's file")
+    p.add_argument("telemetry", help="the latest telemetry dump, recorded under the running "
+                   "controller (.fits or .npz from Telemetry.save; " + _PLAIN_HELP + ")")
+    p.add_argument("--previous", required=True, metavar="CONTROLLER",
+                   help="the running controller's file (.fits or .npz): its header's ORDERi, "
+                        "HORIZi, FUDGEi warm-start the search")
+    p.add_argument("-o", "--output", required=True,
+                   help="the new controller file (.fits or .npz), written only when the guard "
+                        "accepts it, with its initial state (HDU or array S0)")
+    p.add_argument("--report", help="HTML report of the new controller (written with it)")
+    p.add_argument("--og-range", help="LO:HI, accept only a controller stable over this og "
+                   "interval")
+    p.add_argument("--margin", type=float, default=0.02,
+                   help="relative held-out improvement the new controller must show "
+                        "(default 0.02)")
+    p.add_argument("--quick", action="store_true", help="skip the fine stages of a full search "
+                   "(a mode without a previous design in the header)")
+    _noise_option(p)
+    _plain_options(p)
+    p.set_defaults(run=_redesign)
+
+    p = sub.add_parser("supervise", help="a simulated night with the supervisor in the loop")
+    p.add_argument("--scenario", required=True,
+                   help="micado:night, micado:night-og-drift or micado:night-stationary")
+    p.add_argument("--interval", type=float, default=5.0, help="seconds between updates")
+    p.add_argument("--window", type=float, default=10.0,
+                   help="seconds of telemetry each update designs from")
+    p.add_argument("--latency", type=float, default=1.0,
+                   help="seconds from an update to the swap (the computing time)")
+    p.add_argument("--probe", choices=("none", "auto"), default="none",
+                   help="auto: run an og probe chosen by the supervisor")
+    p.add_argument("--og-range", help="LO:HI, accept only controllers stable over this og "
+                   "interval")
+    p.add_argument("--no-drift", action="store_true", help="no early update on drift")
+    p.add_argument("--gain", type=float, default=_START_GAIN,
+                   help=f"gain of the integrator the night starts with (default {_START_GAIN})")
+    p.add_argument("--magnitude", type=float, default=MICADO_MAGNITUDE)
+    p.add_argument("--duration", type=float, help="seconds (default: the night's, 120)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--quick", action="store_true",
+                   help="the first (full) search without its fine stages")
+    p.add_argument("--report", help="HTML report of the supervised run")
+    p.add_argument("-o", "--output", required=True, metavar="RUN",
+                   help="prefix of the files written: RUN_updates.csv, RUN_telemetry.fits, "
+                        "RUN_bound.png")
+    p.set_defaults(run=_supervise)
 
     p = sub.add_parser("study", help="run a script of the studies/ folder")
     p.add_argument("name", help="the study (a file name of studies/ without .py)")
@@ -351,9 +411,11 @@ def _simulate(args) -> int:
             raise LqgDesignError(f"--og must be finite and > 0, got {args.og:g}")
         _check_scenario_options(args.duration, args.magnitude)
         kind, _, case = args.scenario.partition(":")
-        if kind != "micado" or case not in scenarios.MICADO_CASES:
+        night_name = _night_name(args.scenario)
+        if night_name is None and (kind != "micado" or case not in scenarios.MICADO_CASES):
             raise LqgDesignError(f"--scenario must be micado:CASE with CASE one of "
-                                 f"{', '.join(scenarios.MICADO_CASES)}, got {args.scenario!r}")
+                                 f"{', '.join(scenarios.MICADO_CASES + _NIGHT_CASES)}, got "
+                                 f"{args.scenario!r}")
         fs, delay = scenarios.MICADO_FS, scenarios.MICADO_DELAY
         loop = Loop(fs, delay, args.og)
         if spec:
@@ -368,31 +430,295 @@ def _simulate(args) -> int:
             ctrl, split = cf.controller, cf.split
         total = (analysis.split_correction(ctrl, slow=Actuator.ideal(), fast=Actuator.ideal())
                  if split else ctrl)
-        # refuse an unstable loop before simulating it (its signals would overflow)
-        if not analysis.is_stable(total, loop):
-            raise UnstableError(_unstable(total, loop, args.controller,
-                                          gain_leak=(gain, leak) if spec else None))
         # one seed, two independent streams: the disturbance and the measurement noise
         scenario_seed, noise_seed = (np.random.default_rng(s) for s in
                                      np.random.SeedSequence(args.seed).spawn(2))
-        sc = scenarios.micado(case, magnitude=args.magnitude, duration=args.duration,
-                              seed=scenario_seed)
+        og_series = None
+        if night_name is not None:
+            # a night: its true og of each frame, times --og
+            sc = scenarios.micado_night(night_name, duration=args.duration,
+                                        magnitude=args.magnitude, seed=scenario_seed)
+            og_series = args.og * np.asarray(sc.og)
+            checked = sorted({float(og_series.min()), float(og_series.max())})
+        else:
+            checked = [args.og]
+        # refuse an unstable loop before simulating it (its signals would overflow); over a
+        # night, at its least and largest og (the stable og of a loop form an interval)
+        for og in checked:
+            if not analysis.is_stable(total, loop.with_og(og)):
+                raise UnstableError(_unstable(total, loop.with_og(og), args.controller,
+                                              gain_leak=(gain, leak) if spec else None))
+        if night_name is None:
+            sc = scenarios.micado(case, magnitude=args.magnitude, duration=args.duration,
+                                  seed=scenario_seed)
         if split:
-            run = simulate_split(ctrl, sc.d, loop, sc.noise_var, slow=Actuator.ideal(),
-                                 fast=Actuator.ideal(), seed=noise_seed)
+            if og_series is not None and og_series.min() != og_series.max():
+                raise LqgDesignError(f"a split controller cannot be simulated on "
+                                     f"{args.scenario!r}: its og varies (simulate_split holds "
+                                     "one og)")
+            run = simulate_split(ctrl, sc.d, loop.with_og(checked[0]), sc.noise_var,
+                                 slow=Actuator.ideal(), fast=Actuator.ideal(), seed=noise_seed)
             commands = run.correction                  # ideal mirrors: u_slow + u_fast
         else:
-            run = simulate(ctrl, sc.d, loop, sc.noise_var, seed=noise_seed)
+            run = simulate(ctrl, sc.d, loop, sc.noise_var, seed=noise_seed, og=og_series)
             commands = run.command
         tel = Telemetry(run.measurement, commands, fs=sc.fs, delay=sc.loop.delay)
         out.stage(args.output, tel.save)
         out.commit()
-    exact = analysis.residual_variance(total, sc.total_psd(), loop, sc.noise_var)
     rms = np.sqrt(np.mean(run.residual[run.residual.shape[0] // 10:] ** 2, axis=0))
-    print(f"{args.output}: {tel.n_steps} frames of micado:{case} at magnitude "
-          f"{args.magnitude:g}, og {args.og:g}; residual rms tip {rms[0]:.3f}, tilt {rms[1]:.3f} "
-          f"mas (exact {np.sqrt(exact[0]):.3f}, {np.sqrt(exact[1]):.3f})")
+    text = (f"{args.output}: {tel.n_steps} frames of micado:{case} at magnitude "
+            f"{args.magnitude:g}, og {args.og:g}; residual rms tip {rms[0]:.3f}, tilt "
+            f"{rms[1]:.3f} mas")
+    if night_name is None:
+        exact = analysis.residual_variance(total, sc.total_psd(), loop, sc.noise_var)
+        text += f" (exact {np.sqrt(exact[0]):.3f}, {np.sqrt(exact[1]):.3f})"
+    else:
+        text = text.replace(f"og {args.og:g}", f"og {args.og:g} x the night's")
+    print(text)
     return 0
+
+
+def _redesign(args) -> int:
+    """The supervisor's update from a telemetry dump and the running controller's file."""
+    t0 = time.perf_counter()
+    with _Outputs([(args.telemetry, "the telemetry"), (args.previous, "--previous")]) as out:
+        out.add(args.output, "-o/--output", controllers.CONTROLLER_SUFFIXES)
+        if args.report:
+            out.add(args.report, "--report", (".html",))
+        og_range = _og_range(args.og_range)
+        if not (np.isfinite(args.margin) and 0 <= args.margin < 1):
+            raise LqgDesignError(f"--margin must be in [0, 1), got {args.margin:g}")
+        cf = controllers.load(args.previous)
+        if cf.split:
+            raise LqgDesignError(f"--previous {args.previous!r} is a split controller (two "
+                                 "outputs per mode): redesign replaces a one-mirror controller")
+        tel = _read_telemetry(args.telemetry, args.fs, args.delay, plain=(cf.fs, cf.delay))
+        if tel.n_modes != cf.n_modes or abs(tel.fs - cf.fs) > 1e-9 * cf.fs \
+                or tel.delay != cf.delay:
+            raise LqgDesignError(
+                f"telemetry ({tel.n_modes} modes, {tel.fs:g} Hz, delay {tel.delay}) must match "
+                f"the controller of --previous ({cf.n_modes} modes, {cf.fs:g} Hz, delay "
+                f"{cf.delay})")
+        if tel.n_steps - tel.delay < tune.DESIGN_MIN_STEPS:
+            raise LqgDesignError(
+                f"telemetry {args.telemetry!r} must give at least {tune.DESIGN_MIN_STEPS} POL "
+                f"samples to design from ({tune.DESIGN_MIN_STEPS + tel.delay} frames), got "
+                f"{tel.n_steps - tel.delay}")
+        given = _given_noise_var(args.noise_var, tel)
+        previous, method = _previous_designs(cf.header, cf.n_modes)
+        options = {"fine": not args.quick} | ({"method": method} if method else {})
+        # one update of a Supervisor whose window is the whole dump: the same guard, scores
+        # and transfer state as on line
+        sup = tune.Supervisor(interval=tel.n_steps / tel.fs, window=tel.n_steps / tel.fs,
+                              og_range=og_range, noise_var=given, margin=args.margin,
+                              drift=False, design_options=options)
+        if any(p is not None for p in previous):
+            sup.designs = tuple(previous)       # the warm start: the header's designs
+        upd = sup.update(tel, cf.controller)
+        if not upd.accepted:
+            print(_one_line(f"kept {args.previous}: {upd.reason}; {args.output} not written "
+                            f"({time.perf_counter() - t0:.1f} s)"))
+            return 0
+        # the state of the file's RTC form at the frame after the dump's last one
+        state = controllers.transfer_state(upd.controller, tel, rtc=True)
+        cards = _redesign_cards(args, upd, og_range, tel)
+        noise_source = "given" if given is not None else "estimated"
+        out.stage(args.output, lambda p: _save_with_state(
+            upd.controller, p, state, cards, design=upd.design, telemetry=args.telemetry,
+            noise_source=noise_source))
+        if args.report:
+            page = report.controller_report(
+                upd.controller, loop=sup.loop, telemetry=tel, design=upd.design,
+                og_range=og_range, source=_source(args.telemetry), command=_command(args.argv),
+                noise_source=_NOISE_GIVEN if given is not None else _NOISE_ESTIMATED)
+            out.stage(args.report, lambda p: report.save_report(page, p))
+        out.commit()
+    print(_one_line(f"swap: {args.output} written ({upd.reason}; initial state S0 for frame "
+                    f"{tel.n_steps}, {time.perf_counter() - t0:.1f} s)"))
+    return 0
+
+
+#: gain of the integrator a supervised night starts with (the first loop's, as the demo's)
+_START_GAIN = 0.3
+#: the nights ``simulate`` and ``supervise`` take as ``micado:NAME``
+_NIGHT_CASES = ("night", "night-og-drift", "night-stationary")
+#: the files of ``supervise -o RUN``: RUN + suffix
+_RUN_FILES = (("_updates.csv", "the updates table"), ("_telemetry.fits", "the telemetry"),
+              ("_bound.png", "the figure"))
+
+
+def _supervise(args) -> int:
+    """A simulated night with the supervisor in the loop, judged against the frozen bound."""
+    t0 = time.perf_counter()
+    with _Outputs([]) as out:
+        paths = _run_paths(args.output)
+        for (suffix, what), path in zip(_RUN_FILES, paths, strict=True):
+            out.add(path, f"-o/--output ({what})", (Path(suffix).suffix,))
+        if args.report:
+            out.add(args.report, "--report", (".html",))
+        night_name = _night_name(args.scenario)
+        if night_name is None:
+            raise LqgDesignError(f"--scenario must be micado:night, micado:night-og-drift or "
+                                 f"micado:night-stationary, got {args.scenario!r}")
+        duration = (scenarios.MICADO_NIGHT_DURATION if args.duration is None
+                    else args.duration)
+        _check_scenario_options(duration, args.magnitude)
+        if args.seed < 0:
+            raise LqgDesignError(f"--seed must be an integer >= 0, got {args.seed}")
+        og_range = _og_range(args.og_range)
+        fs, delay = scenarios.MICADO_FS, scenarios.MICADO_DELAY
+        shortest = (tune.DESIGN_MIN_STEPS + delay) / fs
+        for name, value, low in (("--interval", args.interval, 0.0),
+                                 ("--window", args.window, shortest)):
+            if not (np.isfinite(value) and value > 0 and value >= low):
+                raise LqgDesignError(
+                    f"--{name[2:]} must be a time in s > 0" + (
+                        f" and at least {low:.4g} s ({tune.DESIGN_MIN_STEPS + delay} frames "
+                        f"at {fs:g} Hz, the design minimum)" if low else "")
+                    + f", got {value:g}")
+        if not args.window <= duration:
+            raise LqgDesignError(f"--window ({args.window:g} s) must be at most the night's "
+                                 f"--duration ({duration:g} s): no update would run")
+        if not (np.isfinite(args.latency) and args.latency >= 0):
+            raise LqgDesignError(f"--latency must be a time in s >= 0, got {args.latency:g}")
+        if not (np.isfinite(args.gain) and args.gain > 0):
+            raise LqgDesignError(f"--gain must be finite and > 0, got {args.gain:g}")
+        start = controllers.integrator(args.gain, fs=fs, n_modes=2)
+        scenario_seed, noise_seed = (np.random.default_rng(s) for s in
+                                     np.random.SeedSequence(args.seed).spawn(2))
+        night = scenarios.micado_night(night_name, duration=duration, magnitude=args.magnitude,
+                                       seed=scenario_seed)
+        for og in (float(night.og.min()), float(night.og.max())):
+            if not analysis.is_stable(start, night.loop.with_og(og)):
+                raise UnstableError(_unstable(start, night.loop.with_og(og),
+                                              f"integrator:{args.gain:g}",
+                                              gain_leak=(args.gain, 1.0)))
+        sup = tune.Supervisor(interval=args.interval, window=args.window, latency=args.latency,
+                              og_range=og_range, probe="auto" if args.probe == "auto" else None,
+                              drift=not args.no_drift,
+                              design_options={"fine": False} if args.quick else None)
+        run = simulate(start, night.d, night.loop, night.noise_var, seed=noise_seed,
+                       og=night.og, supervisor=sup)
+        frozen = analysis.frozen_bound(night, step=1.0)
+        summary = report.supervised_summary(run, night=night, frozen=frozen)
+        tel = Telemetry(run.measurement, run.command, fs=fs, delay=delay)
+        out.stage(paths[0], lambda p: _save_updates(run.updates, p))
+        out.stage(paths[1], tel.save)
+        fig = report.supervised_figure(run, night=night, summary=summary,
+                                       title=f"lqgdesign supervise {args.scenario}")
+        out.stage(paths[2], lambda p: save_figure(fig, p, dpi=110))
+        if args.report:
+            page = report.supervised_report(
+                run, night=night, frozen=frozen, loop=night.loop, command=_command(args.argv),
+                source=f"{args.scenario} (seed {args.seed}, magnitude {args.magnitude:g})",
+                title=f"lqgdesign supervised night {args.scenario}")
+            out.stage(args.report, lambda p: report.save_report(page, p))
+        out.commit()
+    print(_night_summary(args, night, run, summary, paths, time.perf_counter() - t0))
+    return 0
+
+
+def _run_paths(prefix) -> list:
+    """The files of ``-o RUN`` (a prefix: RUN_updates.csv, ...), refused when RUN names a
+    folder (give a prefix inside it)."""
+    if not prefix or prefix.endswith(("/", os.sep)) or os.path.isdir(prefix):
+        raise LqgDesignError(f"-o/--output {prefix!r} is a folder: give a prefix, e.g. "
+                             f"{os.path.join(prefix or '.', 'run')!r} for "
+                             + ", ".join(os.path.basename("run" + s) for s, _ in _RUN_FILES))
+    return [prefix + suffix for suffix, _ in _RUN_FILES]
+
+
+def _night_name(scenario):
+    """The night of ``micado:night[-NAME]`` (None when the scenario is not a night)."""
+    kind, _, case = scenario.partition(":")
+    if kind != "micado":
+        return None
+    if case == "night":
+        return "default"
+    name = case[len("night-"):] if case.startswith("night-") else None
+    return name if name in scenarios.MICADO_NIGHTS and name != "default" else None
+
+
+def _save_updates(updates, path) -> None:
+    m = updates.dtype["order"].shape[0]
+    per_mode = ("order", "fudge", "og_est", "predicted")
+    header = ["time", "applied", "accepted", "trigger"] + [
+        f"{k}_{i}" for k in per_mode for i in range(m)] + ["reason"]
+    rows = [[f"{r['time']:.6g}", f"{r['applied']:.6g}", bool(r["accepted"]), str(r["trigger"])]
+            + [f"{r[k][i]:.6g}" for k in per_mode for i in range(m)] + [str(r["reason"])]
+            for r in updates]
+    save_csv(rows, path, header=header)
+
+
+def _night_summary(args, night, run, summary, paths, seconds) -> str:
+    upd = run.updates
+    header, rows, notes = summary.table()
+    lines = [f"{args.scenario}: {night.duration:g} s at magnitude {args.magnitude:g}, interval "
+             f"{args.interval:g} s, window {args.window:g} s, latency {args.latency:g} s; "
+             f"{upd.size} update(s), {int(np.sum(upd['accepted']))} swap(s); {seconds:.0f} s",
+             f"residual / frozen-time bound on {summary.block:g} s blocks from "
+             f"{summary.start:g} s:"]
+    lines += ["  " + "; ".join(f"{h} {c}" for h, c in zip(header[1:], row[1:], strict=True))
+              + f" (mode {row[0]})" for row in rows]
+    lines += [f"  {n}" for n in notes]
+    lines.append("written: " + ", ".join(paths + ([args.report] if args.report else [])))
+    return "\n".join(lines)
+
+
+def _previous_designs(header, m):
+    """Per mode, the ``{order, horizon, fudge}`` of a controller file's header (None for a
+    mode without them: an integrator, a file saved without its design), and the method."""
+    out = []
+    for i in range(1, m + 1):
+        keys = (f"ORDER{i}", f"HORIZ{i}", f"FUDGE{i}")
+        if header.get(f"KIND{i}") == "LQG" and all(k in header for k in keys):
+            out.append({"order": header[keys[0]], "horizon": header[keys[1]],
+                        "fudge": header[keys[2]]})
+        else:
+            out.append(None)
+    method = header.get("METHOD")
+    return out, (method if method in tune.DESIGN_METHODS else None)
+
+
+def _redesign_cards(args, upd, og_range, tel) -> dict:
+    """The provenance of a redesigned controller: the previous controller, the guard."""
+    cards = {"PREVSHA": file_sha256(args.previous), "GUARD": _one_line(upd.reason),
+             "MARGIN": float(args.margin), "S0FRAME": int(tel.n_steps)}
+    # the held-out replay score of each mode (10 digits: any value fits a FITS card exactly)
+    cards |= {f"SCORE{i + 1}": float(f"{x:.10g}") for i, x in enumerate(upd.predicted)}
+    if og_range is not None:
+        cards["GUARDLO"], cards["GUARDHI"] = float(og_range[0]), float(og_range[1])
+    return cards
+
+
+def _save_with_state(ctrl, path, state, cards, **save_options) -> None:
+    """``controllers.save`` plus provenance cards and the initial RTC state ``S0``.
+
+    The state is an extra HDU ``S0`` of a FITS file (an extra array ``S0`` of an NPZ one,
+    covered by its ``SHA256``): ``controllers.load`` reads such a file and ignores it.
+    """
+    controllers.save(ctrl, path, **save_options)
+    cf = controllers.load(path)
+    header = dict(cf.header) | cards
+    s0 = np.asarray(state, dtype=np.float64).reshape(-1)
+    if Path(path).suffix.lower() == ".fits":
+        buf = io.BytesIO()
+        _controller_files._write_fits(header, cf.rtc, buf)
+        buf.seek(0)
+        with fits.open(buf) as hdul:
+            hdus = [h.copy() for h in hdul]
+        hdus.append(fits.ImageHDU(s0, name="S0"))
+        atomic_write(path, lambda f: fits.HDUList(hdus).writeto(f, checksum=True))
+    else:
+        arrays = {**dict(zip(("A1", "B1", "C1"), cf.rtc, strict=True)), "S0": s0}
+        header["SHA256"] = array_digest(_controller_files._hashed(header, arrays))
+        atomic_write(path, lambda f: np.savez(f, header=np.array(json.dumps(header)),
+                                              **arrays))
+    controllers.load(path)                  # the file reads back, integrity checked
+
+
+def _one_line(text) -> str:
+    return " ".join(str(text).split())
 
 
 def _study(args) -> int:
