@@ -36,6 +36,7 @@ POSITIONAL_DEFAULTS = {
     ("noise_var", "lqgdesign.DisturbanceModel.innovation_form"),
     ("S", "lqgdesign.riccati.solve_filter_riccati"),
     ("case", "lqgdesign.scenarios.micado"),
+    ("night", "lqgdesign.scenarios.micado_night"),
     ("argv", "lqgdesign.cli.main"),
 }
 
