@@ -200,8 +200,10 @@ def _interval_text(x) -> str:
 
 
 def figure(table) -> Figure:
-    fig = Figure(figsize=(11.0, 4.2), layout="constrained")
-    ax_r, ax_a = fig.subplots(1, 2)
+    """The night ratio, the median block ratio and an update's CPU time against the
+    interval, one line per window and drift setting; the baselines as horizontal lines."""
+    fig = Figure(figsize=(13.0, 4.2), layout="constrained")
+    axes = fig.subplots(1, 3)
     sup = table[table["controller"] == "supervised"]
     finite = sorted(x for x in set(sup["interval"]) if x > 0)
     never = 2.0 * max(finite) if finite else 1.0        # "never" drawn right of the last
@@ -211,24 +213,26 @@ def figure(table) -> Figure:
             rows = rows.assign(x=np.where(rows["interval"] > 0, rows["interval"], never))
             rows = rows.sort_values("x")
             label = f"window {w:g} s, drift {'on' if drift else 'off'}"
-            ax_r.plot(rows["x"], rows["ratio"], style, marker="o", ms=3, color=f"C{j}",
-                      label=label)
-            ax_a.plot(rows["x"], rows["update_cpu_s"], style, marker="o", ms=3,
-                      color=f"C{j}")
-    for k, b in enumerate(BASELINES):
+            for ax, col in zip(axes, ("ratio", "median_ratio", "update_cpu_s"), strict=True):
+                ax.plot(rows["x"], rows[col], style, marker="o", ms=3, color=f"C{j}",
+                        label=label)
+    for b, (color, style) in zip(BASELINES, (("k", ":"), ("0.5", "-."), ("C4", ":")),
+                                 strict=True):
         row = table[table["controller"] == b]
-        if len(row) and np.isfinite(row["ratio"].iloc[0]):
-            ax_r.axhline(row["ratio"].iloc[0], color=f"C{k + 3}", lw=1, ls=":", label=b)
-    ticks = [*finite, never]
-    for ax in (ax_r, ax_a):
+        for ax, col in zip(axes[:2], ("ratio", "median_ratio"), strict=True):
+            if len(row) and np.isfinite(row[col].iloc[0]):
+                ax.axhline(row[col].iloc[0], color=color, ls=style, lw=1.2, label=b)
+    for ax in axes:
         ax.set_xscale("log")
-        ax.set_xticks(ticks, [f"{x:g}" for x in finite] + ["never"])
+        ax.set_xticks([*finite, never], [f"{x:g}" for x in finite] + ["never"])
         ax.minorticks_off()
         ax.set_xlabel("recomputation interval (s)")
-    ax_r.set(yscale="log", ylabel="night mean residual / mean frozen-time bound",
-             title="Residual against the bound")
-    ax_a.set(ylabel="mean CPU time of an update (s)", title="Cost of an update")
-    ax_r.legend(fontsize=7)
+    axes[0].set(yscale="log", ylabel="night mean residual / mean frozen-time bound",
+                title="The night's mean against the bound")
+    axes[1].set(yscale="log", ylabel="median block ratio (worst mode)",
+                title="Median block against the bound")
+    axes[2].set(ylabel="mean CPU time of an update (s)", title="Cost of an update")
+    axes[1].legend(fontsize=7)
     return fig
 
 
