@@ -4,9 +4,11 @@ search on the same record, side by side in one run.
 For each case (the 500 Hz and 1 kHz cases of ``bench_design.py``) and record length (2500,
 5000 and 15 000 samples) it draws two records of the same process (other seeds): the
 previous design is the full search on the first; on the second it runs the full search and
-the warm search from that previous design, and prints the time ratio (full / warm; target
->= 10) and the ratio of their true residual variances on the true model (warm / full; target
-<= 1.02), each also against the minimum-variance bound, with the candidates each evaluated.
+the warm search from that previous design, and prints the time ratio (full / warm, in CPU
+time: the wall time of a quiet machine with one BLAS thread, less disturbed by other work on
+a shared machine; target >= 10) and the ratio of their true residual variances on the true
+model (warm / full; target <= 1.02), each also against the minimum-variance bound, with the
+candidates each evaluated.
 
 Run: ``python benchmarks/bench_warm.py [--quick] [--lengths N ...] [--cases I ...]``.
 """
@@ -43,12 +45,12 @@ def run(case, n):
     bound = lq.minimum_variance(true, loop, noise)[0]
     first = lq.design(record(true, noise, n, 1000 + case), fs=fs, delay=2)
     pol = record(true, noise, n, 2000 + case)
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     full = lq.design(pol, fs=fs, delay=2)
-    t_full = time.perf_counter() - t0
-    t0 = time.perf_counter()
+    t_full = time.process_time() - t0
+    t0 = time.process_time()
     warm = lq.design(pol, fs=fs, delay=2, previous=first)
-    t_warm = time.perf_counter() - t0
+    t_warm = time.process_time() - t0
     v_full = lq.residual_variance(full.controller, true, loop, noise)[0]
     v_warm = lq.residual_variance(warm.controller, true, loop, noise)[0]
     return {"name": name, "n": n, "t_full": t_full, "t_warm": t_warm,
@@ -70,7 +72,7 @@ def main():
     cases, lengths = (([0], [5000]) if args.quick else (args.cases, args.lengths))
     print("warm start design(previous=full design on another record of the process) vs the "
           "full search on the same record; subspace, noise_var estimated")
-    print(f"{'case':>20} {'n':>6} {'full s':>7} {'warm s':>7} {'speed':>6} {'warm/full':>9} "
+    print(f"{'case':>20} {'n':>6} {'full cpu':>8} {'warm cpu':>8} {'speed':>6} {'warm/full':>9} "
           f"{'full/bnd':>8} {'warm/bnd':>8} {'cands':>9} {'previous o/h/f':>15} "
           f"{'warm o/h/f':>15}")
     rows = []
@@ -78,7 +80,7 @@ def main():
         for case in cases:
             r = run(case, n)
             rows.append(r)
-            print(f"{r['name']:>20} {r['n']:6d} {r['t_full']:7.2f} {r['t_warm']:7.3f} "
+            print(f"{r['name']:>20} {r['n']:6d} {r['t_full']:8.2f} {r['t_warm']:8.3f} "
                   f"{r['speed']:6.1f} {r['quality']:9.4f} {r['full']:8.4f} {r['warm']:8.4f} "
                   f"{r['c_full']:4d}/{r['c_warm']:<4d} {r['prev']:>15} {r['got']:>15}"
                   + ("  (fell back to the full search)" if r["fell_back"] else ""), flush=True)

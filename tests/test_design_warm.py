@@ -8,7 +8,7 @@ import pytest
 import lqgdesign as lq
 from lqgdesign.errors import LqgDesignError
 from lqgdesign.tune import design
-from lqgdesign.tune._design import WARM_MAX_STEPS
+from lqgdesign.tune._design import WARM_MAX_STEPS, previous_from_header
 
 FS = 500.0
 N = 4096
@@ -130,3 +130,29 @@ def test_rejects_a_design_of_another_method_or_number_of_modes(case):
     two = dataclasses.replace(prev, noise_var=np.full(2, NOISE))
     with pytest.raises(LqgDesignError, match=r"design of 1 mode\(s\).*got a design of 2"):
         design(records[1], fs=FS, delay=2, previous=two)
+
+
+def test_previous_from_a_controller_file(case, tmp_path):
+    _, records, prev, _, warm, _ = case
+    path = tmp_path / "ctrl.npz"
+    lq.controllers.save(prev.controller, path, design=prev)
+    header = lq.controllers.load(path).header
+    got = previous_from_header(header, 0)
+    # the file keeps the provenance to 15 significant digits
+    assert got["order"] == prev.order and got["horizon"] == prev.horizon
+    assert got["fudge"] == pytest.approx(prev.fudge, rel=1e-14)
+    des = design(records[1], fs=FS, delay=2, previous=got)
+    assert des.order == warm.order and des.fudge == pytest.approx(warm.fudge, rel=1e-6)
+
+
+@pytest.mark.parametrize("header, mode, match", [
+    ({"NMODES": 1, "KIND1": "LQG", "ORDER1": 8, "HORIZ1": 30, "FUDGE1": 1.0}, 1,
+     r"mode must be in \[0, 0\]"),
+    ({"NMODES": 1, "KIND1": "integrator", "GAIN1": 0.4, "LEAK1": 1.0}, 0, "not an LQG"),
+    ({"NMODES": 1, "KIND1": "LQG"}, 0, "ORDER1 and FUDGE1"),
+    ({"ORDER1": 8}, -1, "mode must be an integer >= 0"),
+    ([("ORDER1", 8)], 0, "header must be a controller file's header"),
+])
+def test_previous_from_header_refuses(header, mode, match):
+    with pytest.raises(LqgDesignError, match=match):
+        previous_from_header(header, mode)

@@ -527,6 +527,52 @@ def _previous(previous, method, m):
     return order, horizon, fudge
 
 
+def previous_from_header(header, mode: int) -> dict:
+    """The ``previous=`` of :func:`design` for one mode, from a controller file's header.
+
+    Parameters
+    ----------
+    header : mapping
+        The header of a controller file (:func:`lqgdesign.controllers.load` gives it; a
+        FITS header or the NPZ file's JSON dict), with the cards ``KINDi``, ``ORDERi``,
+        ``HORIZi`` and ``FUDGEi`` of mode ``i = mode + 1``.
+    mode : int
+        The mode, counted from 0 (>= 0, below the header's ``NMODES`` when it has one).
+
+    Returns
+    -------
+    dict
+        ``{"order": ORDERi, "horizon": HORIZi, "fudge": FUDGEi}``.
+
+    Raises
+    ------
+    LqgDesignError
+        A header that is not a mapping, a mode out of range, a mode that is not an LQG
+        (``KINDi`` other than ``LQG``, e.g. an integrator) or whose cards are missing.
+    """
+    if not isinstance(header, Mapping) and not hasattr(header, "get"):
+        raise LqgDesignError(
+            f"header must be a controller file's header (a mapping), got {type(header).__name__}")
+    mode = v.integer("mode", mode, minimum=0)
+    n_modes = header.get("NMODES")
+    if n_modes is not None and mode >= int(n_modes):
+        raise LqgDesignError(f"mode must be in [0, {int(n_modes) - 1}] (the header's NMODES is "
+                             f"{int(n_modes)}), got {mode}")
+    i = mode + 1
+    kind = header.get(f"KIND{i}")
+    if kind is not None and str(kind).strip().upper() != "LQG":
+        raise LqgDesignError(
+            f"mode {mode} of the header is not an LQG (KIND{i} = {kind!r}): it has no order, "
+            "horizon and fudge to start from")
+    missing = [k for k in (f"ORDER{i}", f"FUDGE{i}") if header.get(k) is None]
+    if missing:
+        raise LqgDesignError(f"header must hold {' and '.join(missing)} for mode {mode} (a "
+                             "controller file written from a design), got none")
+    horizon = header.get(f"HORIZ{i}")
+    return {"order": header[f"ORDER{i}"], "horizon": 0 if horizon is None else horizon,
+            "fudge": header[f"FUDGE{i}"]}
+
+
 def _whole(name, value, minimum):
     """An integer >= ``minimum``; a float with an integral value (a file header's) too."""
     if isinstance(value, (float, np.floating)) and np.isfinite(value) and value == int(value):
