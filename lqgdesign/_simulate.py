@@ -28,19 +28,20 @@ over.
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
 
 import numpy as np
 
 from . import _validate as v
 from ._linsim import lsim
+from ._results import SimulationResult, SplitSimulationResult
 from .analysis._closed_loop import closed_loop_matrices
 from .analysis._split import _actuated
 from .controllers._base import as_statespace, controller_matrices
-from .controllers._transfer import shadow_matrices, telemetry_class
+from .controllers._transfer import shadow_matrices
 from .errors import LqgDesignError, UnstableLoopWarning
 from .loop import Loop, require_loop
 from .probes import SineProbe
+from .telemetry import Telemetry
 
 __all__ = ["SimulationResult", "SplitSimulationResult", "simulate", "simulate_split"]
 
@@ -48,52 +49,6 @@ __all__ = ["SimulationResult", "SplitSimulationResult", "simulate", "simulate_sp
 OBSERVE_PERIOD = 0.1
 #: longest ``trigger`` and ``reason`` kept in :attr:`SimulationResult.updates`
 _TRIGGER_LEN, _REASON_LEN = 9, 200
-
-
-@dataclass(frozen=True, eq=False)
-class SimulationResult:
-    """Signals of a closed-loop run, each shaped like the disturbance series ``d`` given.
-
-    Attributes
-    ----------
-    residual : array
-        ``r_k = d_k - u_{k-1}`` (what the science camera sees).
-    command : array
-        ``u_k`` (after saturation, if any).
-    measurement : array
-        ``y_k``.
-    fs : float
-        Frame rate in Hz.
-    gains : array or None
-        The integrator gain of each frame when ``simulate(..., adapt=...)`` adapted it
-        (shaped like ``d``); None otherwise.
-    updates : read-only structured array or None
-        With ``simulate(..., supervisor=...)``, one row per call of the supervisor's
-        ``update``: ``time`` (s, the end of the window
-        it was given), ``applied`` (s, the start of the frame from which the new controller
-        ran the loop; NaN if it was not accepted or the run ended first), ``accepted``,
-        ``trigger``, ``reason``, and per mode ``order``, ``fudge``, ``og_est``,
-        ``predicted`` (as the update gave them; -1 and NaN where it gave none). None
-        without a supervisor.
-    """
-
-    residual: np.ndarray
-    command: np.ndarray
-    measurement: np.ndarray
-    fs: float
-    gains: np.ndarray | None = None
-    updates: np.ndarray | None = None
-
-    def rms(self) -> np.ndarray:
-        """Residual rms per mode (over the whole run)."""
-        return _rms(self.residual)
-
-
-def _rms(series) -> np.ndarray:
-    """Rms over time (axis 0) of every channel, flattened."""
-    x = series.reshape(series.shape[0], -1)
-    with np.errstate(over="ignore"):                  # a diverged run's rms is inf
-        return np.sqrt(np.mean(x**2, axis=0))
 
 
 def _updates_dtype(n_modes: int) -> np.dtype:
@@ -250,47 +205,6 @@ def simulate(controller, d, loop: Loop, noise_var=0.0, *, noise=None, seed=None,
     shape = (lambda a: a[:, 0].copy()) if one_d else (lambda a: np.ascontiguousarray(a))
     return SimulationResult(shape(r), shape(u), shape(y), loop.fs,
                             None if gains is None else shape(gains), updates)
-
-
-@dataclass(frozen=True, eq=False)
-class SplitSimulationResult:
-    """Signals of a two-actuator run (:func:`simulate_split`).
-
-    Attributes
-    ----------
-    residual : array
-        ``r_k = d_k - c_{k-1}``, shaped like ``d``.
-    correction : array
-        ``c_k``, the sum of both actuators' positions, shaped like ``d``.
-    measurement : array
-        ``y_k``, shaped like ``d``.
-    command : array
-        ``(u_slow, u_fast)`` after the stroke limits, shape ``d.shape + (2,)``.
-    position : array
-        The actuators' positions ``(a_s, a_f)``, shape ``d.shape + (2,)``.
-    fs : float
-        Frame rate in Hz.
-    """
-
-    residual: np.ndarray
-    correction: np.ndarray
-    measurement: np.ndarray
-    command: np.ndarray
-    position: np.ndarray
-    fs: float
-
-    def rms(self) -> np.ndarray:
-        """Residual rms per mode (over the whole run)."""
-        return _rms(self.residual)
-
-    def stroke_rms(self) -> np.ndarray:
-        """Rms position per mode and actuator, shape (n_modes, 2): slow, fast."""
-        return _rms(self.position).reshape(-1, 2)
-
-    def stroke_peak(self) -> np.ndarray:
-        """Largest absolute position per mode and actuator, shape (n_modes, 2)."""
-        a = self.position.reshape(self.position.shape[0], -1, 2)
-        return np.max(np.abs(a), axis=0)
 
 
 def simulate_split(controller, d, loop: Loop, noise_var, *, slow, fast, noise=None,
@@ -482,7 +396,6 @@ def _supervised(controller, supervisor, loop, d, w, og_t, sat):
     Returns ``(r, u, y, updates)``; a diverging loop overflows quietly (the caller warns
     once) and the supervisor is no longer called once the record holds an overflow.
     """
-    telemetry_cls = telemetry_class()
     n_steps, m = d.shape
     fs, delay = loop.fs, loop.delay
     interval, window, latency, n_obs = _supervisor_times(supervisor, fs, delay)
@@ -501,7 +414,7 @@ def _supervised(controller, supervisor, loop, d, w, og_t, sat):
     due_at, busy_until, drift, sane = window, 0, False, True
 
     def telemetry(first, last):
-        return telemetry_cls(y[first:last], u[first:last], fs=fs, delay=delay)
+        return Telemetry(y[first:last], u[first:last], fs=fs, delay=delay)
 
     for k in range(n_steps):
         y[k] = og_t[k] * (d_seen[k] - u_hist[k]) + w[k]

@@ -29,13 +29,12 @@ when its command is the one applied.
 
 from __future__ import annotations
 
-import importlib
-
 import numpy as np
 
 from .. import _validate as v
 from ..errors import LqgDesignError
 from ..probes import SineProbe
+from ..telemetry import Telemetry
 from ._base import controller_matrices
 
 __all__ = ["transfer_state"]
@@ -164,7 +163,7 @@ def transfer_state(new, telemetry, *, rtc: bool = False, probe=None, start=0) ->
     >>> bool(x[2] == tel.commands[-1] and x[3] == tel.commands[-2])
     True
     """
-    if not isinstance(telemetry, telemetry_class()):
+    if not isinstance(telemetry, Telemetry):
         raise LqgDesignError(
             f"telemetry must be a lqgdesign.Telemetry, got {type(telemetry).__name__}")
     if not isinstance(rtc, (bool, np.bool_)):
@@ -191,17 +190,6 @@ def transfer_state(new, telemetry, *, rtc: bool = False, probe=None, start=0) ->
     for k in range(n_steps):
         x = A_o @ x + drive[k]
     return np.concatenate([x, u[-1]]) if rtc else x
-
-
-def telemetry_class():
-    """``lqgdesign.telemetry.Telemetry``, looked up when called.
-
-    ``telemetry/_container.py`` imports the simulator (for ``SimulationResult``), which
-    imports this module, so an import statement of the telemetry stage here or in the
-    simulator would close an import cycle; once ``SimulationResult`` lives apart from the
-    simulator this can be a plain import.
-    """
-    return importlib.import_module("lqgdesign.telemetry").Telemetry
 
 
 def _probe_samples(probe, n_steps, m, fs, start, shape):

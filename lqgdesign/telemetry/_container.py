@@ -27,7 +27,7 @@ import numpy as np
 
 from .. import _validate as v
 from .._files import existing_file, one_line
-from .._simulate import SimulationResult
+from .._results import SimulationResult
 from ..errors import DataFileError, LqgDesignError
 from ..loop import Loop, require_loop
 from ..models import Psd
