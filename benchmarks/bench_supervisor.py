@@ -66,7 +66,7 @@ class Watched:
 
     def __init__(self, supervisor, *, cold=False):
         self._sup, self._cold = supervisor, cold
-        self.wall, self.cpu, self.first_wall = [], [], None
+        self.wall, self.cpu, self.updates = [], [], []
 
     def __getattr__(self, name):
         return getattr(self._sup, name)
@@ -79,6 +79,7 @@ class Watched:
         upd = self._sup.update(telemetry, controller, valid=valid)
         self.wall.append(time.perf_counter() - w0)
         self.cpu.append(time.process_time() - c0)
+        self.updates.append(upd)
         if self._cold and upd.accepted and upd.state is not None:
             upd = dataclasses.replace(upd, state=np.zeros_like(upd.state))
         return upd
@@ -158,6 +159,38 @@ def swaps(run, fs):
     return out
 
 
+def diagnose(night, fb, run, sup, st, limit):
+    """For the worst block above ``limit``: its 1 s sub-blocks against the bound, the
+    controller that ran at its start (the starting integrator or an update's), its
+    rejection |E|^2 at the lines that switch on in it, and the updates around it."""
+    br = st["br"]
+    j = int(np.argmax(np.max(br.ratio, axis=1)))
+    if not np.max(br.ratio[j]) > limit:
+        return
+    s0 = float(br.starts[j])
+    fine = block_ratios(run.residual, fb, fs=night.fs, block=1.0, start=s0)
+    n = int(round(BLOCK))
+    print(f"      diagnosis of block {s0:g} s (ratio {fmt(br.ratio[j])}): 1 s sub-blocks "
+          "residual / bound: " + ", ".join(f"{a:.3g} {b:.3g}" for a, b in fine.ratio[:n]))
+    rows = run.updates
+    running, label = lq.integrator(START_GAIN, fs=night.fs, n_modes=2), "the integrator"
+    for i, row in enumerate(rows):
+        if row["accepted"] and np.isfinite(row["applied"]) and row["applied"] <= s0:
+            running, label = sup.updates[i].controller, f"the update of {row['time']:g} s"
+    for line in night.lines:
+        f_on = float(line.freq(s0 + BLOCK))
+        if float(line.rms_tip(s0)) == 0.0 < float(line.rms_tip(s0 + BLOCK)):
+            loop = lq.Loop(night.fs, night.loop.delay, float(night.og[int(s0 * night.fs)]))
+            e = np.asarray(lq.analysis.rejection(running, loop, [f_on])).reshape(2, 2)
+            print(f"      a {f_on:g} Hz line of {float(line.rms_tip(s0 + BLOCK)):.3g} mas rms "
+                  f"switches on in it; the controller running at {s0:g} s ({label}) has "
+                  f"|E|^2 {fmt(np.abs(np.diag(e)) ** 2)} there")
+    for row in rows:
+        if s0 - 1.0 <= row["time"] < s0 + BLOCK:
+            fate = f"applied {row['applied']:g} s" if row["accepted"] else "refused"
+            print(f"      update {row['time']:g} s {row['trigger']}: {fate} | {row['reason']}")
+
+
 def verdict(ok) -> str:
     return "PASS" if ok else "FAIL"
 
@@ -203,6 +236,7 @@ def target_a(nights, seed, interval, options, quick):
         integ = blocks(night, fb, run_fixed(best_fixed_integrator(night, fb), night,
                                             seed).residual)
         print_blocks("integrator, best fixed gain", integ)
+        diagnose(night, fb, run, sup, st, AFTER_MAX)
         print(f"    targets: median <= {MEDIAN_MAX} {verdict(np.all(st['median'] <= MEDIAN_MAX))}"
               f", after events <= {AFTER_MAX} {verdict(np.all(st['after'] <= AFTER_MAX))}, "
               f"night mean <= {MEAN_MAX} {verdict(np.all(st['mean'] <= MEAN_MAX))}")
@@ -234,6 +268,7 @@ def target_b(seed, options):
         print_blocks(label, other)
         print(f"      worst block {fmt(np.max(other['br'].ratio, axis=0))}, diverged: "
               f"{not other['finite']}")
+    diagnose(night, fb, run, sup, st, OG_MAX)
     print(f"    targets: no divergence {verdict(st['finite'])}, every block <= {OG_MAX} "
           f"{verdict(ok)}")
     return ok
