@@ -208,7 +208,7 @@ def test_figure_draws_the_run_and_marks_swaps_and_events(supervised):
 
 
 def test_without_a_bound_or_after_a_divergence_the_figures_say_why(supervised, tmp_path):
-    run, night, _ = supervised
+    run, night, frozen = supervised
     html = supervised_report(run, block=BLOCK, start=START)
     rows = _tables(html)["targets"]
     assert all(c == "n/a" for r in rows[0][1:] for c in r[1:])
@@ -222,8 +222,8 @@ def test_without_a_bound_or_after_a_divergence_the_figures_say_why(supervised, t
                           night.loop, night.noise_var, seed=1,
                           supervisor=Supervisor(interval=5.0, window=6.0))
     assert bad.updates.size == 0 and not np.all(np.isfinite(bad.residual))
-    small = frozen_bound(lq.scenarios.micado_night(duration=4.0, seed=3), step=1.0)
-    html = supervised_report(bad, frozen=small, block=1.0, start=0.0, lag=1.0)
+    # the bound of the whole night covers its first 4 s
+    html = supervised_report(bad, frozen=frozen, block=1.0, start=0.0, lag=1.0)
     tables = _tables(html)
     assert "unstable" in [c for r in tables["targets"][0][1:] for c in r]
     assert "the run diverged: its residual is not finite" in html
@@ -241,7 +241,8 @@ def test_bad_input_refused(supervised):
     with pytest.raises(LqgDesignError, match="frozen must be a FrozenBound"):
         supervised_summary(run, frozen=night)
     with pytest.raises(LqgDesignError, match="night must be the run's night"):
-        supervised_summary(run, night=lq.scenarios.micado_night(duration=4.0, seed=1))
+        supervised_summary(run, night=lq.scenarios.micado_night(
+            duration=4.0, seed=1, equivalent_layer=True))
     with pytest.raises(LqgDesignError, match="block"):
         supervised_summary(run, frozen=frozen, block=0.0)
     with pytest.raises(LqgDesignError, match="loop"):
@@ -274,3 +275,29 @@ def test_page_renders_in_a_browser_with_ink(page, tmp_path):
         dark = np.mean(crop.mean(axis=2) < 0.5)                       # lines, text, markers
         colour = np.mean(np.ptp(crop, axis=2) > 0.2)                  # coloured curves
         assert crop.std() > 0.05 and dark > 0.002 and colour > 0.001, (top, dark, colour)
+
+
+def test_controller_report_shows_the_supervisors_provenance_cards(supervised, tmp_path):
+    # a controller file as `lqgdesign redesign` writes it: the design's cards from
+    # controllers.save, plus the supervisor's (previous file, guard, scores, state frame)
+    run, night, _ = supervised
+    tel = lq.Telemetry(run.measurement[-1500:, 0], run.command[-1500:, 0], fs=FS, delay=2)
+    des = lq.design(tel, orders=(8,), fudges=(1.0,), fine=False)
+    path = tmp_path / "new.fits"
+    lq.controllers.save(des.controller, path, design=des)
+    header = dict(lq.controllers.load(path).header) | {
+        "PREVSHA": "ab" * 32, "GUARD": run.updates["reason"][0], "MARGIN": 0.02,
+        "GUARDLO": 0.5, "GUARDHI": 2.0, "SCORE1": 16.5, "S0FRAME": 1500}
+    html = lq.report.controller_report(des.controller, loop=night.loop, header=header)
+    rows = dict(tuple(r) for r in _tables(html)["inputs"][0][1:])
+    assert rows["design (per mode)"] == (f"order {des.order}; horizon {des.horizon}; fudge "
+                                         f"{des.fudge}")
+    assert rows["replaces (SHA-256)"] == "ab" * 32
+    assert rows["supervisor's guard"] == (f"{run.updates['reason'][0]} (margin 0.02); stable "
+                                          "over og (0.5, 2.0)")
+    assert rows["held-out score per mode"] == "16.5"
+    assert rows["initial state S0"].startswith("for frame 1500 ")
+    plain = lq.report.controller_report(des.controller, loop=night.loop)
+    assert "supervisor's guard" not in plain and "design (per mode)" not in plain
+    with pytest.raises(LqgDesignError, match="header must be a mapping"):
+        lq.report.controller_report(des.controller, loop=night.loop, header=["ORDER1"])

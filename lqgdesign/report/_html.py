@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import datetime
 import io
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -80,7 +81,7 @@ class _Section:
 def controller_report(controller, *, loop: Loop, telemetry: Telemetry | None = None,
                       design=None, noise_var=None, og_range=None, source=None,
                       title: str | None = None, command: str | None = None,
-                      noise_source: str | None = None, outliers=None) -> str:
+                      noise_source: str | None = None, outliers=None, header=None) -> str:
     """The HTML report of ``controller`` (see the module docstring), as a string.
 
     Parameters
@@ -115,6 +116,13 @@ def controller_report(controller, *, loop: Loop, telemetry: Telemetry | None = N
         The POL samples of ``telemetry`` repaired as glitches before the design
         (:func:`lqgdesign.identify.repair_telemetry`; default the design's ``outliers``):
         the report judges the repaired record, as the design did, and says so.
+    header : mapping, optional
+        The header of the controller's file (``controllers.load(path).header``): the
+        provenance section shows the design cards (``ORDERi``, ``HORIZi``, ``FUDGEi``) and
+        those of a controller written by the supervisor (``lqgdesign redesign``: the previous
+        controller's SHA-256 ``PREVSHA``, the guard's verdict ``GUARD``, its ``MARGIN`` and
+        og range ``GUARDLO``/``GUARDHI``, the held-out scores ``SCOREi`` and the frame
+        ``S0FRAME`` of the initial state ``S0``). Cards it does not hold are left out.
 
     Notes
     -----
@@ -143,6 +151,8 @@ def controller_report(controller, *, loop: Loop, telemetry: Telemetry | None = N
         prov.insert(0, ("telemetry file", source))
     if command:
         prov.append(("command", command))
+    if header is not None:
+        prov += _header_provenance(header, m)
     psd_d, nv, pol = None, None, None
     if telemetry is not None:
         if not isinstance(telemetry, Telemetry):
@@ -321,6 +331,42 @@ def save_report(report: str, path) -> None:
 
 
 # ------------------------------------------------------------------ helpers
+def _header_provenance(header, m):
+    """Provenance rows from a controller file's header: the design cards per mode and the
+    cards of a controller written by the supervisor (``lqgdesign redesign``)."""
+    if not isinstance(header, Mapping):
+        raise LqgDesignError(f"header must be a mapping of a controller file's cards, got "
+                             f"{type(header).__name__}")
+
+    def cards(key):
+        vals = [header.get(f"{key}{i}") for i in range(1, m + 1)]
+        return None if all(x is None for x in vals) else ", ".join(
+            "n/a" if x is None else str(x) for x in vals)
+
+    rows = []
+    design = [(label, cards(key)) for label, key in (("order", "ORDER"), ("horizon", "HORIZ"),
+                                                     ("fudge", "FUDGE"))]
+    if any(text for _, text in design):
+        rows.append(("design (per mode)", "; ".join(f"{label} {text}" for label, text in design
+                                                    if text)))
+    if "PREVSHA" in header:
+        rows.append(("replaces (SHA-256)", str(header["PREVSHA"])))
+    if "GUARD" in header:
+        guard = str(header["GUARD"])
+        if "MARGIN" in header:
+            guard += f" (margin {header['MARGIN']})"
+        if "GUARDLO" in header and "GUARDHI" in header:
+            guard += f"; stable over og ({header['GUARDLO']}, {header['GUARDHI']})"
+        rows.append(("supervisor's guard", guard))
+    scores = cards("SCORE")
+    if scores:
+        rows.append(("held-out score per mode", scores))
+    if "S0FRAME" in header:
+        rows.append(("initial state S0", f"for frame {header['S0FRAME']} of the telemetry "
+                                         "(the frame after its last one)"))
+    return rows
+
+
 def _designs(design, m):
     """(label, Design) of every search: one per LQG mode of a HybridDesign, one joint search
     for a Design."""

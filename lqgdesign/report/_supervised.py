@@ -284,7 +284,7 @@ def supervised_figure(run, *, night=None, frozen=None, events=None, block=SUPERV
     n_rows = len(shown) + 2
     fig = Figure(figsize=(11.0, 2.4 * n_rows), layout="constrained")
     axes = fig.subplots(n_rows, 1, sharex=True, squeeze=False)[:, 0]
-    _draw_mean_squares(axes[:len(shown)], summary, shown)
+    _draw_mean_squares(axes[:len(shown)], summary, shown, getattr(night, "unit", "units"))
     _draw_ratios(axes[len(shown)], summary, shown)
     _draw_og(axes[-1], summary, updates, night, run, shown)
     for ax in axes:
@@ -537,7 +537,7 @@ def _mark(ax, summary):
         ax.axvline(t, color="C3", lw=1.0, ls=":", label="event" if k == 0 else None)
 
 
-def _draw_mean_squares(axes, summary, shown):
+def _draw_mean_squares(axes, summary, shown, unit):
     t = summary.short_starts + summary.short_block / 2
     for ax, i in zip(axes, shown, strict=True):
         ax.semilogy(t, _finite(summary.short_residual[:, i]), color="C0", lw=1.0,
@@ -552,7 +552,7 @@ def _draw_mean_squares(axes, summary, shown):
                       label=f"residual, mean square on {br.block:g} s")
         if not np.all(np.isfinite(summary.short_residual[:, i])):
             ax.text(0.99, 0.9, "diverged", transform=ax.transAxes, ha="right", color="C3")
-        ax.set_ylabel(f"mode {i} [units$^2$]")
+        ax.set_ylabel(f"mode {i} [{unit}$^2$]")
         ax.grid(True, which="both", alpha=0.3)
 
 
