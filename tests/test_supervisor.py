@@ -272,7 +272,16 @@ def test_drift_fires_on_a_line_and_stays_quiet_on_a_stationary_record(micado):
                 break
     assert 10.0 < fired[0] <= 10.5, fired
     # the first drift update has too few frames since the change for a design: a re-tune
-    assert updates[0].trigger == "drift" and "re-tuned on the" in updates[0].reason
+    first = updates[0]
+    assert first.trigger == "drift" and "re-tuned on the" in first.reason, first.reason
+    # and it already lowers the residual of the new conditions (measured 40 against 64
+    # and 75 mas^2; the bound is 18)
+    psd = sc.total_psd()
+    new = lq.models.Psd(psd.freqs, psd.values + line.psd(psd.freqs).reshape(-1, 1), FS)
+    v_old = lq.residual_variance(up.controller, new, loop, sc.noise_var)
+    assert first.accepted, first.reason
+    assert np.all(lq.residual_variance(first.controller, new, loop, sc.noise_var)
+                  < 0.85 * v_old)
     # drift_wait later, the design from the frames since the change only
     wait = lq.tune.DRIFT_WAIT
     assert 10.0 + wait - 0.5 < fired[1] <= 10.5 + wait, fired
@@ -281,11 +290,8 @@ def test_drift_fires_on_a_line_and_stays_quiet_on_a_stationary_record(micado):
     assert "designed from the 1250 frames since the change" in second.reason, second.reason
     # that design knows the line: on the new conditions it beats the running LQG (which
     # amplifies the line) by far
-    psd = sc.total_psd()
-    new = lq.models.Psd(psd.freqs, psd.values + line.psd(psd.freqs).reshape(-1, 1), FS)
-    assert second.accepted
+    assert second.accepted, second.reason
     v_new = lq.residual_variance(second.controller, new, loop, sc.noise_var)
-    v_old = lq.residual_variance(up.controller, new, loop, sc.noise_var)
     assert np.all(v_new < 0.5 * v_old), (v_new, v_old)
     # the trigger of the next one is "scheduled"
     lost = np.ones(N_WINDOW, dtype=bool)

@@ -34,7 +34,10 @@ from ._supervisor import (
     DRIFT_WAIT,
     OG_MAX_REL_STD,
     PROBE_COST,
+    PROBE_FREQ_STEP,
+    RETUNE_DAMPINGS,
     RETUNE_GAINS,
+    RETUNE_LINE_CONTRAST,
     Supervisor,
     Update,
 )
@@ -44,7 +47,8 @@ __all__ = [
     "DESIGN_HOLDOUT", "DESIGN_METHODS", "DESIGN_MIN_STEPS", "DRIFT_DOF_FACTOR", "DRIFT_RATE",
     "DRIFT_SPAN", "DRIFT_WAIT", "Design", "HORIZON_TIMES", "HYBRID_GAIN_GRID", "HYBRID_LEAK",
     "HybridDesign", "IntegratorTuning", "OG_MAX_REL_STD", "OPT_POINTS", "PILOT_ORDER",
-    "PROBE_COST", "RETUNE_GAINS", "ProbeDesign", "ROBUST_GRID_POINTS", "ROBUST_SCORE_POINTS",
-    "RobustLqg", "Supervisor", "Update", "best_integrator_gain", "design", "design_hybrid",
-    "design_probe", "robust_lqg", "tune_integrator",
+    "PROBE_COST", "PROBE_FREQ_STEP", "RETUNE_DAMPINGS", "RETUNE_GAINS", "RETUNE_LINE_CONTRAST",
+    "ProbeDesign", "ROBUST_GRID_POINTS", "ROBUST_SCORE_POINTS", "RobustLqg", "Supervisor",
+    "Update", "best_integrator_gain", "design", "design_hybrid", "design_probe", "robust_lqg",
+    "tune_integrator",
 ]

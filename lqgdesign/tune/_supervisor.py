@@ -103,7 +103,8 @@ from ._probe import design_probe
 from ._robust import check_og_range
 
 __all__ = ["DRIFT_DOF_FACTOR", "DRIFT_RATE", "DRIFT_SPAN", "DRIFT_WAIT", "OG_MAX_REL_STD",
-           "PROBE_COST", "RETUNE_GAINS", "Supervisor", "Update"]
+           "PROBE_COST", "PROBE_FREQ_STEP", "RETUNE_DAMPINGS", "RETUNE_GAINS",
+           "RETUNE_LINE_CONTRAST", "Supervisor", "Update"]
 
 #: target rate of false drift alarms on a stationary record, per hour (``drift_rate``)
 DRIFT_RATE = 1.0
@@ -117,11 +118,19 @@ DRIFT_DOF_FACTOR = 3.0
 OG_MAX_REL_STD = 0.25
 #: largest fraction of the residual variance a ``probe="auto"`` probe costs, per mode
 PROBE_COST = 0.01
+#: Hz between the candidate frequencies of a ``probe="auto"`` probe, from 5 Hz to 0.45 fs
+#: (design_probe's default grid of 0.5 Hz costs 8 s for two modes; the cheapest frequency
+#: lies between the lines, which are far wider apart)
+PROBE_FREQ_STEP = 2.0
 #: the precision at which :func:`design_probe` picks the frequency (the amplitude is then
 #: rescaled to :data:`PROBE_COST`; the frequency does not depend on the precision)
 _PROBE_PRECISION = 0.1
 #: integrator gains (leak :data:`HYBRID_LEAK`) among the candidates of a drift re-tune
 RETUNE_GAINS = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5)
+#: damping ratios of the line a drift re-tune adds to the running model (:meth:`observe`)
+RETUNE_DAMPINGS = (0.002, 0.01)
+#: smallest ratio of the periodograms after and before the change for a new line
+RETUNE_LINE_CONTRAST = 10.0
 #: the options of :func:`design` a Supervisor may pass on (``design_options``)
 _DESIGN_OPTIONS = ("orders", "fudges", "method", "refine", "holdout", "fine", "og_range")
 #: the errors of a data fault inside an update: recorded, never raised
@@ -519,13 +528,25 @@ class Supervisor:
                       np.nan)]
             if self.designs is not None:
                 des = self.designs[i]
-                for k in range(1, 11):
-                    f = des.fudge * 10 ** (k / 2)
-                    try:
-                        cands.append((lqg(des.model, loop1, des.filter_noise_var, fudge=f),
-                                      f"fudge {f:.3g}", des.order, f))
-                    except _FAULTS:
-                        continue
+                line = _new_line(data[:, i], start, loop1.fs)
+                models = [(des.model, "")]
+                if line is not None:
+                    # the line's power is underestimated when the change is dated early
+                    # (its span holds frames before it): a larger rms is a candidate too
+                    models += [(des.model + DisturbanceModel.vibration(
+                        line[0], zeta, gain * line[1], fs=loop1.fs),
+                        f" + line {line[0]:.4g} Hz") for zeta in RETUNE_DAMPINGS
+                        for gain in (1.0, 4.0)]
+                for model, extra in models:
+                    for k in range(0, 11):
+                        f = des.fudge * 10 ** (k / 2)
+                        if not extra and k == 0:
+                            continue          # the running design itself
+                        try:
+                            cands.append((lqg(model, loop1, des.filter_noise_var, fudge=f),
+                                          f"fudge {f:.3g}{extra}", des.order, f))
+                        except _FAULTS:
+                            continue
             for g in RETUNE_GAINS:
                 cands.append((integrator(g, fs=loop1.fs, leak=HYBRID_LEAK),
                               f"integrator {g:g}", 0, np.nan))
@@ -599,8 +620,10 @@ class Supervisor:
         """``probe="auto"``: design_probe's frequency, amplitudes at PROBE_COST per mode."""
         try:
             model = DisturbanceModel.stack([d.model for d in designs])
+            fs = self.loop.fs
             pd = design_probe(block, model, self.loop, nv, n_steps=self._n_window,
-                              precision=_PROBE_PRECISION)
+                              precision=_PROBE_PRECISION,
+                              freqs=np.arange(5.0, 0.45 * fs, PROBE_FREQ_STEP))
             # the cost scales as the amplitude squared
             amp = np.asarray(pd.probe.amplitude, dtype=float) * np.sqrt(
                 PROBE_COST / np.asarray(pd.cost, dtype=float))
@@ -785,6 +808,38 @@ def _dof(rho, n) -> np.ndarray:
     j = np.arange(1, rho.shape[0])[:, None]
     w = np.clip(1 - j / n, 0, None)
     return n / (1 + 2 * np.sum(w * rho[1:] ** 2, axis=0))
+
+
+def _new_line(pol, start, fs):
+    """``(freq, rms)`` of the strongest line that appeared in ``pol`` at row ``start``, or
+    None: the largest excess above 5 Hz of the Hann periodogram of the ``n`` rows after
+    ``start`` over the average periodogram (same window, half-overlapping segments) of the
+    rows before it, where it is :data:`RETUNE_LINE_CONTRAST` times that average or more;
+    its power the excess over +-2 bins of the window's main lobe."""
+    n = pol.shape[0] - start
+    if n < 64 or start < 2 * n:
+        return None
+    size = 1 << int(math.ceil(math.log2(8 * n)))
+    win = np.hanning(n)
+    scale = 2.0 / (fs * np.sum(win**2))          # one-sided PSD
+
+    def periodogram(x):
+        return scale * np.abs(np.fft.rfft(win * (x - x.mean()), size)) ** 2
+
+    post = periodogram(pol[start:])
+    pre = np.mean([periodogram(pol[k:k + n]) for k in range(0, start - n + 1, n // 2)],
+                  axis=0)
+    f = np.fft.rfftfreq(size, 1.0 / fs)
+    ok = (f > 5.0) & (f < 0.49 * fs) & (post >= RETUNE_LINE_CONTRAST * pre)
+    if not np.any(ok):
+        return None
+    j = int(np.argmax(np.where(ok, post - pre, -np.inf)))
+    half = 2 * size // n                              # +-2 bins of the short window
+    sl = slice(max(j - half, 0), j + half + 1)
+    power = float(np.sum(post[sl] - pre[sl]) * (f[1] - f[0]))
+    if not power > 0:
+        return None
+    return float(f[j]), math.sqrt(power)
 
 
 def _one_line(exc) -> str:
