@@ -301,3 +301,20 @@ def test_controller_report_shows_the_supervisors_provenance_cards(supervised, tm
     assert "supervisor's guard" not in plain and "design (per mode)" not in plain
     with pytest.raises(LqgDesignError, match="header must be a mapping"):
         lq.report.controller_report(des.controller, loop=night.loop, header=["ORDER1"])
+
+
+def test_controller_report_margins_of_an_unstable_loop_are_na_with_the_reason():
+    # a neighbour of the n/a rule: an integrator of gain 2.5 at a delay of 2 frames is
+    # unstable (the stability limit of k / (z (z - 1)) is k = 1), whose margins are NaN
+    loop = lq.Loop(FS, 2)
+    ctrl = lq.integrator(2.5, fs=FS)
+    (mg,) = lq.analysis.margins(ctrl, loop)
+    assert not mg.stable and np.isnan(mg.phase_margin_deg)
+    html = lq.report.controller_report(ctrl, loop=loop)
+    rows = _tables(html)["margins"]
+    # og low and high, phase margin, crossover, delay margin: n/a; the modulus margin
+    # min |1 + L| is defined for any loop
+    assert rows[0][1][1] == "NO" and rows[0][1][2:7] == ["n/a"] * 5
+    assert float(rows[0][1][7]) == pytest.approx(mg.modulus_margin, abs=0.005)
+    assert rows[1][1][0].startswith("n/a: the margins of an unstable loop")
+    assert _no_nan(html) and "the nominal loop is UNSTABLE" in html

@@ -67,6 +67,11 @@ BOUND_WARNING = 1.2
 #: when the band medians of the floor's upper half (fs/4 to fs/2) spread by more than it
 FLOOR_WARNING = 2.0
 _TEMPLATE = "report.html.j2"
+#: what ``n/a`` and ``inf`` mean in the margins table
+MARGINS_NOTE = ("n/a: the margins of an unstable loop are not defined, nor the crossover "
+                "frequency of a loop whose gain stays below 1 (|L| < 1 at every frequency); "
+                "inf: nothing limits that margin (no phase crossover for the og factors, no "
+                "gain crossover for the phase and delay margins)")
 
 
 @dataclass
@@ -231,10 +236,12 @@ def controller_report(controller, *, loop: Loop, telemetry: Telemetry | None = N
     marg = margins(total, loop)
     rows = []
     for i, mg in enumerate(marg):
-        rows.append([i, "yes" if mg.stable else "NO", f"{mg.gain_margin_lower:.3g}",
-                     f"{mg.gain_margin_upper:.3g}", f"{mg.phase_margin_deg:.1f}",
-                     f"{mg.crossover_hz:.1f}", f"{mg.delay_margin_frames:.2f}",
-                     f"{mg.modulus_margin:.2f}"])
+        rows.append([i, "yes" if mg.stable else "NO", _margin_text(mg.gain_margin_lower, ".3g"),
+                     _margin_text(mg.gain_margin_upper, ".3g"),
+                     _margin_text(mg.phase_margin_deg, ".1f"),
+                     _margin_text(mg.crossover_hz, ".1f"),
+                     _margin_text(mg.delay_margin_frames, ".2f"),
+                     _margin_text(mg.modulus_margin, ".2f")])
         if not mg.stable:
             warnings.append(f"mode {i}: the nominal loop is UNSTABLE")
         elif not (mg.gain_margin_lower < og_lo and mg.gain_margin_upper > og_hi):
@@ -248,7 +255,8 @@ def controller_report(controller, *, loop: Loop, telemetry: Telemetry | None = N
         "and its crossover, delay margin, modulus margin min |1 + L|."
         + ("" if marg else " The controller couples modes: no per-mode margins."),
         tables=[_table(["mode", "stable", "og low", "og high", "phase margin deg",
-                        "crossover Hz", "delay margin frames", "modulus margin"], rows)]))
+                        "crossover Hz", "delay margin frames", "modulus margin"], rows)]
+        + ([_table(["note"], [[MARGINS_NOTE]])] if any("n/a" in r for r in rows) else [])))
 
     if psd_d is not None:
         ogs = np.geomspace(og_lo, og_hi, 25)
@@ -331,6 +339,15 @@ def save_report(report: str, path) -> None:
 
 
 # ------------------------------------------------------------------ helpers
+def _margin_text(x, spec):
+    """A margin formatted with ``spec``: ``inf`` for no limit, ``n/a`` for NaN (the margins
+    of an unstable loop, the crossover frequency of a loop without gain crossover)."""
+    x = float(x)
+    if np.isnan(x):
+        return "n/a"
+    return "inf" if x == np.inf else format(x, spec)
+
+
 def _header_provenance(header, m):
     """Provenance rows from a controller file's header: the design cards per mode and the
     cards of a controller written by the supervisor (``lqgdesign redesign``)."""
