@@ -245,6 +245,9 @@ def test_bad_input_refused(supervised):
             duration=4.0, seed=1, equivalent_layer=True))
     with pytest.raises(LqgDesignError, match="block"):
         supervised_summary(run, frozen=frozen, block=0.0)
+    for short in (0.0, 1e-4, 100.0):            # not > 0, under a frame, over the run
+        with pytest.raises(LqgDesignError, match="short_block"):
+            supervised_summary(run, frozen=frozen, short_block=short)
     with pytest.raises(LqgDesignError, match="loop"):
         supervised_report(run, frozen=frozen, loop=lq.Loop(1000.0, 2))
 

@@ -479,17 +479,17 @@ def _check_run(run):
 
 def _short_blocks(r, fs, block, frozen):
     """``(starts, mean square, mean bound or None)`` on blocks of ``block`` s from 0."""
-    if frozen is not None:
-        br = block_ratios(r, frozen, fs=fs, block=block, start=0.0)
-        return br.starts, np.array(br.residual), np.array(br.bound)
     n_steps, m = r.shape
-    n_blocks = int(np.floor(n_steps / fs / block * (1 + 1e-12)))
-    if n_blocks < 1:
+    if n_steps / fs < block * (1 - 1e-12):
         raise LqgDesignError(f"short_block must be at most the run's length "
                              f"({n_steps / fs:g} s), got {block:g} s")
     if round(block * fs) < 1:
         raise LqgDesignError(f"short_block must be at least one frame (1 / fs = {1 / fs:g} "
                              f"s), got {block:g} s")
+    if frozen is not None:
+        br = block_ratios(r, frozen, fs=fs, block=block, start=0.0)
+        return br.starts, np.array(br.residual), np.array(br.bound)
+    n_blocks = int(np.floor(n_steps / fs / block * (1 + 1e-12)))
     starts = block * np.arange(n_blocks)
     ms = np.empty((n_blocks, m))
     with np.errstate(over="ignore", invalid="ignore"):
