@@ -63,6 +63,23 @@ def test_first_update_from_integrator_telemetry_is_accepted_near_the_bound(micad
         up.predicted[0] = 0.0            # read-only
 
 
+def test_the_next_update_is_warm_started_from_the_running_designs(micado):
+    sc, _, sup, first = micado
+    # the next window, recorded under the accepted controller
+    run = lq.simulate(first.controller, sc.d, sc.loop, sc.noise_var, seed=8)
+    up = sup.update(_telemetry(run, sc.loop, slice(N_WINDOW, 2 * N_WINDOW)), first.controller)
+    assert up.trigger == "scheduled" and up.design is not None, up.reason
+    for des, prev in zip(up.design.designs, first.design.designs, strict=True):
+        # design(previous=) searched the neighbourhood of the previous order only: its
+        # neighbours a factor 1.25 away, continued twice at most while an end is the best
+        assert set(des.candidates["stage"]) == {"warm"}
+        span = 1.25 ** 3 * 1.1
+        assert all(prev.order / span <= o <= prev.order * span
+                   for o in des.candidates["order"]), (prev.order, des.candidates["order"])
+    # same conditions: the held-out scores of the two are within their scatter
+    assert 0.7 < np.sum(up.predicted) / np.sum(first.predicted) < 1.4
+
+
 def test_guard_refuses_a_worse_design_and_keeps_the_running_optimal_lqg():
     # the running controller is the LQG on the exact model, at the bound; the new design is
     # forced to a fudge of 1e4 (a filter that hardly trusts the measurements)

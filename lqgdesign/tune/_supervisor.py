@@ -16,8 +16,8 @@ due). An update
    that drifts; an estimate whose standard error exceeds :data:`OG_MAX_REL_STD` of it is
    not used);
 3. reconstructs the POL ``p_k = y_k / og_est + u_{k-delay}`` and designs each mode on its
-   own (:func:`design`, warm-started from that mode's previous design when ``design``
-   takes ``previous=``), so that the controller stays decoupled;
+   own (:func:`design`, warm-started with ``previous=`` from that mode's design in the
+   running controller, once there is one), so that the controller stays decoupled;
 4. assembles the block-diagonal controller and scales its input by ``1 / og_est``: the
    design works in the POL's og-corrected units, where the measurement is
    ``y' = y / og_est = (og / og_est) (d - u) + w / og_est``, so the controller of the real
@@ -74,7 +74,6 @@ frame is detected 0.1 s after its onset at 2 mas rms (the residual is 4 mas rms)
 
 from __future__ import annotations
 
-import inspect
 import math
 import time
 import warnings
@@ -137,15 +136,6 @@ _DESIGN_OPTIONS = ("orders", "fudges", "method", "refine", "holdout", "fine", "o
 _FAULTS = (LqgDesignError, np.linalg.LinAlgError, ArithmeticError)
 
 TRIGGERS = ("first", "scheduled", "drift")
-
-
-def _takes(func, name) -> bool:
-    """Whether ``func`` accepts the keyword ``name`` (the warm start and the probe of the
-    bumpless transfer are used as soon as the toolbox has them)."""
-    try:
-        return name in inspect.signature(func).parameters
-    except (TypeError, ValueError):
-        return False
 
 
 @dataclass(frozen=True, eq=False)
@@ -576,7 +566,7 @@ class Supervisor:
     def _design_mode(self, pol, nv, i) -> Design:
         """``design()`` of one mode, warm-started from its running design when possible."""
         options = dict(self._options)
-        if self.designs is not None and _takes(design, "previous"):
+        if self.designs is not None:
             options["previous"] = self.designs[i]
         with warnings.catch_warnings():
             # the record was repaired once above; a second pass is counted there
