@@ -80,6 +80,25 @@ def test_the_next_update_is_warm_started_from_the_running_designs(micado):
     assert 0.7 < np.sum(up.predicted) / np.sum(first.predicted) < 1.4
 
 
+def test_og_range_guard(micado):
+    sc, run, _, _ = micado
+    tel = _telemetry(run, sc.loop)
+    # an LQG near the bound has a finite gain margin: over a wide og_range the guard
+    # refuses it, naming the margins it has (checked here with analysis.margins)
+    sup = Supervisor(interval=5.0, window=6.0, og_range=(0.2, 5.0), design_options=SMALL)
+    up = sup.update(tel, _integrator())
+    assert not up.accepted and "not over og_range (0.2, 5)" in up.reason, up.reason
+    mg = lq.analysis.margins(up.design.controller, sc.loop)
+    assert min(g.gain_margin_upper for g in mg) < 5.0 or max(
+        g.gain_margin_lower for g in mg) > 0.2
+    # a narrow one it passes
+    sup = Supervisor(interval=5.0, window=6.0, og_range=(0.9, 1.1), design_options=SMALL)
+    up = sup.update(tel, _integrator())
+    assert up.accepted, up.reason
+    mg = lq.analysis.margins(up.controller, sc.loop)
+    assert all(g.gain_margin_lower < 0.9 and g.gain_margin_upper > 1.1 for g in mg)
+
+
 def test_guard_refuses_a_worse_design_and_keeps_the_running_optimal_lqg():
     # the running controller is the LQG on the exact model, at the bound; the new design is
     # forced to a fudge of 1e4 (a filter that hardly trusts the measurements)
