@@ -248,6 +248,26 @@ class Supervisor:
         The designs of the running controller's modes (those of the last accepted update).
     n_updates : int
         Calls of :meth:`update` so far.
+
+    Examples
+    --------
+    The first update from 6 s of integrator telemetry of a 30 Hz vibration (a small
+    search through ``design_options``):
+
+    >>> import lqgdesign as lq
+    >>> loop = lq.Loop(500.0, delay=2)
+    >>> true = lq.DisturbanceModel.vibration(30.0, 0.01, 5.0, fs=500.0)
+    >>> integ = lq.integrator(0.4, fs=500.0)
+    >>> run = lq.simulate(integ, true.simulate(3000, seed=1), loop, 0.5, seed=2)
+    >>> sup = lq.tune.Supervisor(interval=5.0, window=6.0, noise_var=0.5,
+    ...                          design_options={"orders": (2, 4), "fine": False})
+    >>> up = sup.update(lq.Telemetry.from_simulation(run, loop), integ)
+    >>> up.accepted, up.trigger
+    (True, 'first')
+    >>> ratio = (lq.residual_variance(up.controller, true, loop, 0.5)
+    ...          / lq.minimum_variance(true, loop, 0.5))[0]
+    >>> bool(ratio < 1.1)
+    True
     """
 
     def __init__(self, *, interval, window, latency=0.0, og_range=None, probe=None,
