@@ -146,6 +146,10 @@ def test_target_figures_are_the_run_recomputed(supervised, page):
     got = np.array([[float(x) for x in b[4:6]] for b in blocks[1:]])
     np.testing.assert_allclose(got, np.sqrt(ms), rtol=5e-4)           # 4 significant digits
     assert _no_nan(page)
+    # the warnings: a median above 1.1, a settled block above 1.3 (issue 17's targets)
+    for i in range(2):
+        assert (f"mode {i}: the median block ratio" in page) == (want["median"][i] > 1.1)
+        assert (f"mode {i}: the block at 30 s" in page) == (want["worst"][i] > 1.3)
 
 
 def test_updates_table_rows_are_the_updates(supervised, page):

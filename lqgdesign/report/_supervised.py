@@ -54,6 +54,10 @@ SUPERVISED_SHORT_BLOCK = 1.0
 SUPERVISED_BLOCK = 10.0
 SUPERVISED_START = 30.0
 SUPERVISED_LAG = 10.0
+#: the report warns when a mode's median block ratio exceeds the first, or a block that
+#: begins ``lag`` or more after an event the second (issue 17's targets on a default night)
+SUPERVISED_MEDIAN_WARNING = 1.1
+SUPERVISED_SETTLED_WARNING = 1.3
 #: grid step of the frozen-time bound computed when only a night is given (s)
 SUPERVISED_BOUND_STEP = 1.0
 
@@ -440,6 +444,18 @@ def supervised_report(run, *, night=None, frozen=None, events=None, loop: Loop |
     if faults:
         warnings.append(f"{len(faults)} update(s) refused for another reason than the score, "
                         f"first at {faults[0]['time']:g} s: {faults[0]['reason']}")
+    for i in range(m):
+        if summary.median[i] > SUPERVISED_MEDIAN_WARNING:
+            warnings.append(f"mode {i}: the median block ratio is {summary.median[i]:.3g} "
+                            f"(above {SUPERVISED_MEDIAN_WARNING:g})")
+        if summary.blocks is not None and summary.after.any():
+            settled = summary.blocks.ratio[summary.after, i]
+            j = int(np.argmax(settled))
+            if settled[j] > SUPERVISED_SETTLED_WARNING:
+                t0 = summary.blocks.starts[summary.after][j]
+                warnings.append(f"mode {i}: the block at {t0:g} s, {summary.lag:g} s or more "
+                                f"after an event, is {number_text(settled[j], '.3g')} times "
+                                f"the frozen-time bound (above {SUPERVISED_SETTLED_WARNING:g})")
     late = updates["accepted"] & ~np.isfinite(updates["applied"])
     if late.any():
         warnings.append(f"{int(late.sum())} accepted update(s) not applied: the run ended "
