@@ -39,7 +39,7 @@ The drift statistic of :meth:`Supervisor.observe`
 After each update the controller that runs next is replayed on the window's POL. Since the
 controller is linear and the loop equation is ``y' = p - u`` (shifted), the replay gives
 exactly the measurement ``y' = y / og_est`` that controller would have produced on that
-window: its mean square ``sigma^2`` (per mode, from the second quarter of the window on,
+window: its mean square ``sigma^2`` (per mode, after the first quarter of the window,
 so that the replay's start-up is left out) is the prediction, and its autocorrelation
 ``rho_j`` the correlation of ``y'``. The statistic over the last ``N`` frames
 (``drift_span`` seconds, 0.5 s by default) is
@@ -162,16 +162,19 @@ class Update:
     design : Design, HybridDesign or None
         The re-design, in the POL's og-corrected units (its controllers take ``y / og_est``):
         the :class:`Design` of a one-mode loop, a :class:`HybridDesign` whose every mode is
-        under LQG for several modes; None when no design was made.
+        under LQG for several modes; None when no design was made (a skipped window, a
+        failed design, a drift re-tune).
     og_est : (n_modes,) array
         The optical-gain estimate the POL was reconstructed with (and the new controller
         scaled by).
     probe : SineProbe or None
         The probe the loop must run from now on.
     order : (n_modes,) int array
-        The order of each mode's new design (0 when none was made).
+        The order of each mode's new design (0 when none was made; for a drift re-tune,
+        the order of the model kept, 0 for an integrator or the running block).
     fudge : (n_modes,) array
-        The fudge factor of each mode's new design (NaN when none was made).
+        The fudge factor of each mode's new design (NaN when none was made, or for an
+        integrator or the running block of a re-tune).
     predicted : (n_modes,) array
         Predicted residual variance of the controller that runs after this update (the new
         one if accepted, else the running one): its held-out replay score on the window;
