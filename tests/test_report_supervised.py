@@ -209,6 +209,13 @@ def test_figure_draws_the_run_and_marks_swaps_and_events(supervised):
     for i, ln in enumerate(dots):
         np.testing.assert_array_equal(ln.get_xdata(), up["time"])
         np.testing.assert_array_equal(ln.get_ydata(), up["og_est"][:, i])
+    # without the night, the true og is the frozen-time bound's, on its grid
+    fig = supervised_figure(run, frozen=frozen, block=BLOCK, start=START)
+    true = {ln.get_label(): ln for ln in fig.axes[-1].get_lines()}["true og"]
+    np.testing.assert_array_equal(true.get_xdata(), frozen.times)
+    np.testing.assert_array_equal(true.get_ydata(), frozen.og)
+    np.testing.assert_allclose(frozen.og, np.interp(frozen.times, np.arange(night.og.size) / FS,
+                                                    night.og), rtol=1e-12)
 
 
 def test_without_a_bound_or_after_a_divergence_the_figures_say_why(supervised, tmp_path):

@@ -290,7 +290,7 @@ def supervised_figure(run, *, night=None, frozen=None, events=None, block=SUPERV
     axes = fig.subplots(n_rows, 1, sharex=True, squeeze=False)[:, 0]
     _draw_mean_squares(axes[:len(shown)], summary, shown, getattr(night, "unit", "units"))
     _draw_ratios(axes[len(shown)], summary, shown)
-    _draw_og(axes[-1], summary, updates, night, run, shown)
+    _draw_og(axes[-1], summary, updates, _true_og(night, frozen), run, shown)
     for ax in axes:
         _mark(ax, summary)
     axes[0].legend(fontsize=7, loc="upper left", ncols=4)
@@ -427,11 +427,14 @@ def supervised_report(run, *, night=None, frozen=None, events=None, loop: Loop |
         "and reason, and per mode the order, fudge factor and optical-gain estimate of the "
         "design and the predicted residual variance of the controller that runs after it.",
         tables=[_table(UPDATE_COLUMNS, up_rows)] if up_rows else []))
+    known = night is not None or frozen is not None
     og_text = ("The optical-gain estimate each update reconstructed the POL with, per mode, "
-               "held until the next update" + (", against the true og of the night."
-                                               if night is not None else "."))
+               "held until the next update (a swapped-in controller assumes it from its "
+               "takeover on)" + (", against the true og of the night." if known else
+                                 "; the true og is not known (no night nor bound given)."))
     sections.append(_Section("Optical-gain estimate", "og", og_text,
-                             [_svg(_og_figure(summary, updates, night, run))]))
+                             [_svg(_og_figure(summary, updates, _true_og(night, frozen),
+                                              run))]))
 
     if not np.all(np.isfinite(r)):
         warnings.append("the run diverged: its residual is not finite")
@@ -596,16 +599,18 @@ def _draw_ratios(ax, summary, shown):
     ax.legend(fontsize=7, loc="upper left", ncols=4)
 
 
-def _true_og(night):
-    """``(t, og)`` of the night's true optical gain per frame, or None."""
-    if night is None or not hasattr(night, "og"):
-        return None
-    og = np.asarray(night.og, dtype=float).reshape(-1)
-    return np.arange(og.size) / float(night.fs if hasattr(night, "fs") else 1.0), og
+def _true_og(night, frozen):
+    """``(t, og)`` of the true optical gain: the night's per frame, else the frozen-time
+    bound's on its grid, else None."""
+    if night is not None and hasattr(night, "og") and hasattr(night, "fs"):
+        og = np.asarray(night.og, dtype=float).reshape(-1)
+        return np.arange(og.size) / float(night.fs), og
+    if frozen is not None:
+        return np.asarray(frozen.times), np.asarray(frozen.og)
+    return None
 
 
-def _draw_og(ax, summary, updates, night, run, shown):
-    true = _true_og(night)
+def _draw_og(ax, summary, updates, true, run, shown):
     if true is not None:
         ax.plot(*true, color="k", lw=1.2, label="true og")
     if updates.size:
@@ -623,10 +628,10 @@ def _draw_og(ax, summary, updates, night, run, shown):
         ax.legend(fontsize=7, loc="upper left", ncols=4)
 
 
-def _og_figure(summary, updates, night, run):
+def _og_figure(summary, updates, true, run):
     fig = Figure(figsize=(11.0, 3.0), layout="constrained")
     ax = fig.subplots()
-    _draw_og(ax, summary, updates, night, run, list(range(min(summary.n_modes,
+    _draw_og(ax, summary, updates, true, run, list(range(min(summary.n_modes,
                                                                 REPORT_MODES))))
     _mark(ax, summary)
     ax.set_xlabel("time [s]")
