@@ -26,7 +26,9 @@ from lqgdesign.tune import Supervisor
 
 FS = 500.0
 BLOCK, START, LAG = 10.0, 10.0, 10.0        # three 10 s blocks from 10 s in a 40 s night
-SMALL = {"orders": (8, 16), "fudges": (0.3, 1.0), "fine": False}
+#: the first design's search (the later ones are warm-started from it): kept small, the
+#: test is about the report
+SMALL = {"orders": (8,), "fudges": (0.3, 1.0), "fine": False}
 
 
 @pytest.fixture(scope="module")
