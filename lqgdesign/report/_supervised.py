@@ -369,8 +369,9 @@ def supervised_report(run, *, night=None, frozen=None, events=None, loop: Loop |
     if loop is not None:
         prov.append(("loop", f"{loop.fs:g} Hz, delay {loop.delay} frames"))
     if night is not None:
-        prov.append(("night", f"{getattr(night, 'name', '?')}, magnitude "
-                              f"{getattr(night, 'magnitude', float('nan')):g}"))
+        mag = getattr(night, "magnitude", None)
+        prov.append(("night", str(getattr(night, "name", "given")) + (
+            "" if mag is None else f", magnitude {float(mag):g}")))
     prov += [("events", ", ".join(f"{e:g} s" for e in summary.events) or "none"),
              ("updates", f"{updates.size}, {int(accepted.sum())} accepted, {swaps.size} "
                          "applied before the run ended"),
