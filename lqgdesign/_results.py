@@ -34,7 +34,8 @@ class SimulationResult:
         With ``simulate(..., supervisor=...)``, one row per call of the supervisor's
         ``update``: ``time`` (s, the end of the window
         it was given), ``applied`` (s, the start of the frame from which the new controller
-        ran the loop; NaN if it was not accepted or the run ended first), ``accepted``,
+        ran the loop; NaN if it was not accepted, was superseded by a drift update before
+        its takeover, or the run ended first), ``accepted``,
         ``trigger``, ``reason``, and per mode ``order``, ``fudge``, ``og_est``,
         ``predicted`` (as the update gave them; -1 and NaN where it gave none). None
         without a supervisor.

@@ -118,7 +118,10 @@ def simulate(controller, d, loop: Loop, noise_var=0.0, *, noise=None, seed=None,
        first at ``t = window``, then ``interval`` after the previous update, or as soon as
        ``observe`` returned True (with at least ``window`` recorded); the schedule
        restarts from every update. The supervisor is busy for ``latency`` after an
-       update: one falling due meanwhile is made at the first mark after it ends. Times
+       update: a scheduled one falling due meanwhile is made at the first mark after it
+       ends, a drift one at once (the earlier update was designed before the change; if the
+       drift one is accepted, it replaces the earlier one in shadow, whose ``applied``
+       stays NaN and whose reason says it was superseded). Times
        that are not on a mark are taken at the next mark, so every window ends at the
        last frame ``observe`` was given. An accepted update's controller starts from its
        ``state`` (its state at the next frame,
@@ -443,7 +446,10 @@ def _supervised(controller, supervisor, loop, d, w, og_t, sat):
         if end % n_obs:
             continue                           # the supervisor acts on the 0.1 s marks
         drift = bool(supervisor.observe(telemetry(end - n_obs, end))) or drift
-        if end < window or end < busy_until or not (drift or end >= due_at):
+        # a drift update is made at once, even while an earlier one is in its latency: the
+        # earlier one was designed before the change (if the drift one is accepted, it
+        # replaces the earlier one, which then never takes over)
+        if end < window or (end < busy_until and not drift) or not (drift or end >= due_at):
             continue
         upd = supervisor.update(telemetry(end - window, end), running, valid=None)
         drift, due_at, busy_until = False, end + interval, end + latency
@@ -458,6 +464,10 @@ def _supervised(controller, supervisor, loop, d, w, og_t, sat):
                                   "supervisor.update's probe")
         s[end:] = 0.0 if new_probe is None else new_probe[end:]
         if accepted:
+            if shadow is not None:             # superseded before it took over
+                earlier = rows[shadow[5]]
+                earlier["reason"] = (earlier["reason"] + f"; superseded at {end / fs:.6g} s "
+                                     "before its takeover")[:_REASON_LEN]
             mats, (A_o, B_y, B_u), xs = _accepted_controller(upd, fs, m)
             shadow = (upd.controller, mats, np.hstack([A_o, B_y, B_u]), xs, end + latency,
                       len(rows) - 1)

@@ -172,21 +172,32 @@ def test_new_controller_takes_over_after_its_shadow_run(latency):
     assert rms(always.residual[takeover:]) < 0.7 * rms(alone.residual[takeover:])
 
 
-def test_drift_trigger_restarts_the_schedule_and_waits_for_the_latency():
+def test_drift_trigger_restarts_the_schedule_and_preempts_the_latency():
     # observe returns True at 1.3 s (an early update, the schedule restarting from it) and at
-    # 1.5 s, while the supervisor is busy with the 1.3 s update (latency 0.5 s): that one is
-    # made when the new controller takes over, at 1.8 s, and the schedule restarts from it
+    # 1.5 s, while the 1.3 s update's controller is still in its latency (0.5 s): the drift
+    # update is made at once. Refused, it leaves the 1.3 s controller to take over at 1.8 s;
+    # the schedule restarts from 1.5 s
     d, w = draw(3000, seed=5)
     lqg = lq.lqg(MODEL, LOOP, NOISE_VAR)
     sup = FixedSupervisor(interval=1.0, window=0.5, latency=0.5, controllers=[None, lqg],
                           drift_at=(1.3, 1.5))
     run = lq.simulate(INTEGRATOR, d, LOOP, noise=w, supervisor=sup)
-    times = [0.5, 1.3, 1.8, 2.8, 3.8, 4.8, 5.8]
+    times = [0.5, 1.3, 1.5, 2.5, 3.5, 4.5, 5.5]
     np.testing.assert_allclose(run.updates["time"], times, rtol=0, atol=1e-12)
     np.testing.assert_allclose(run.updates["applied"], [np.nan, 1.8] + [np.nan] * 5,
                                rtol=0, atol=1e-12)
     # the calls from the takeover on are given the LQG as the running controller
-    assert [c[2] for c in sup.calls] == [INTEGRATOR, INTEGRATOR] + [lqg] * 5
+    assert [c[2] for c in sup.calls] == [INTEGRATOR] * 3 + [lqg] * 4
+    # accepted, the drift update's controller replaces the one in shadow, which never takes
+    # over: the 1.5 s one takes over at 2.0 s
+    lqg2 = lq.lqg(MODEL, LOOP, NOISE_VAR, fudge=2.0)
+    sup = FixedSupervisor(interval=1.0, window=0.5, latency=0.5, controllers=[None, lqg, lqg2],
+                          drift_at=(1.3, 1.5))
+    run = lq.simulate(INTEGRATOR, d, LOOP, noise=w, supervisor=sup)
+    np.testing.assert_allclose(run.updates["applied"], [np.nan, np.nan, 2.0] + [np.nan] * 4,
+                               rtol=0, atol=1e-12)
+    assert run.updates["reason"][1] == "update 1; superseded at 1.5 s before its takeover"
+    assert [c[2] for c in sup.calls] == [INTEGRATOR] * 3 + [lqg2] * 4
     # times off the 0.1 s marks: an update falls due at the next mark (1.25 s -> 1.3 s), a
     # takeover happens at its frame (1.3 s + 0.25 s), every window ends at the last frame
     # observe was given
