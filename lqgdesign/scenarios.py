@@ -51,7 +51,7 @@ from .disturbances._night import (
 from .disturbances._psd_series import DEFAULT_GRID, fft_grid, grid_size, synthesize
 from .disturbances._schedule import Schedule
 from .disturbances._vibrations import MICADO_DAMPING as MICADO_VIBRATION_DAMPING
-from .disturbances._vibrations import MICADO_TOTAL_RMS, micado_vibrations, vibration_model
+from .disturbances._vibrations import micado_vibrations, vibration_model
 from .disturbances._wfs_noise import PyramidNoise, _magnitude
 from .disturbances._windshake import Windshake
 from .errors import LqgDesignError
@@ -62,7 +62,8 @@ __all__ = ["ASTIGMATISM", "MICADO_CASES", "MICADO_DELAY", "MICADO_DIAMETER",
            "MICADO_EQUIVALENT_WIND", "MICADO_FS", "MICADO_HIGH_ORDERS", "MICADO_MAGNITUDE",
            "MICADO_MAX_DURATION", "MICADO_NIGHT_DURATION", "MICADO_NIGHTS",
            "MICADO_PSF_WAVELENGTH", "MICADO_WFS_WAVELENGTH", "MICADO_WINDSHAKE_FACTOR",
-           "MICADO_ZENITH", "Night", "Scenario", "micado", "micado_high_orders", "micado_night"]
+           "MICADO_ZENITH", "NIGHT_NEW_LINE_RMS", "Night", "Scenario", "micado",
+           "micado_high_orders", "micado_night"]
 
 #: The cases of :func:`micado`, each adding one component to the previous.
 MICADO_CASES = ("atm", "atm+windshake", "atm+windshake+vibrations")
@@ -411,10 +412,14 @@ class Night:
                                diameter=self.diameter)
 
 
+#: rms per axis (mas) of the line that switches on at 70 s in the default night: an LQG
+#: designed once from the first 30 s then ends at 16 to 36 times the frozen-time bound
+NIGHT_NEW_LINE_RMS = 7.0
+
+
 def _named_night(night: str, damping: float) -> dict:
     """The schedules of a named night (see :func:`micado_night`)."""
     lines = [ScheduledVibration.from_vibration(p) for p in micado_vibrations(damping=damping)]
-    each = MICADO_TOTAL_RMS / np.sqrt(len(lines))
     spec = {"lines": lines, "windshake": 1.0, "atmosphere": 1.0, "og": 1.0}
     if night == "default":
         fan = lines[1]
@@ -422,7 +427,7 @@ def _named_night(night: str, damping: float) -> dict:
         lines[1] = ScheduledVibration(
             [(0.0, fan.freq(0.0)), (MICADO_NIGHT_DURATION, fan.freq(0.0) + 3 * width)],
             fan.damping, fan.rms_tip, fan.rms_tilt)
-        switch_on = [(70.0, 0.0), (70.1, each)]
+        switch_on = [(70.0, 0.0), (70.1, NIGHT_NEW_LINE_RMS)]
         lines.append(ScheduledVibration(118.0, damping, switch_on, switch_on))
         spec["windshake"] = [(40.0, 1.0), (50.0, 2.0)]
     elif night == "og-drift":
@@ -452,16 +457,19 @@ def micado_night(night: str = "default", *, duration=None, magnitude=MICADO_MAGN
 
     The named nights (120 s each):
 
-    * ``"default"``: the events of issue 17's MICADO-like night. The lines of
-      :func:`micado` (20, 60 and 200 Hz, 42 / sqrt(3) = 24.2 mas rms per axis each,
-      damping ``vibration_damping``), of which the 60 Hz one (a fan) drifts linearly by
-      three line widths (3 x 2 zeta f: 0.36 Hz at damping 0.001) over the two minutes,
-      from 0 s; a wind gust
-      doubles the windshake rms, ramping from 40 s to 50 s and held; and a 118 Hz line (a
-      cryocooler compressor) of the same rms and damping switches on at 70 s. It is
-      switched on over 0.1 s, not one frame: a compressor spins up, and a line appearing
-      at full amplitude within one frame is what the glitch detection of ``design()``
-      flags (a ramp of 10 frames or more is not). Events at 0, 40 and 70 s; og 1.
+    * ``"default"``: a MICADO-like night. The lines of :func:`micado` (20, 60 and 200 Hz,
+      42 / sqrt(3) = 24.2 mas rms per axis each, damping ``vibration_damping``), of which
+      the 60 Hz one (a fan) drifts linearly by three line widths (3 x 2 zeta f: 0.36 Hz at
+      damping 0.001) over the two minutes, from 0 s; a wind gust doubles the windshake
+      rms, ramping from 40 s to 50 s and held; and a 118 Hz line (a cryocooler
+      compressor) of :data:`NIGHT_NEW_LINE_RMS` (7 mas) per axis and the same damping
+      switches on at 70 s. Its rms makes it a line no controller can ignore: an LQG
+      designed once from the first 30 s ends at 16 to 36 times the frozen-time bound
+      after it, since every LQG rejecting the 200 Hz line amplifies 115 to 125 Hz by 3 to
+      4. It is switched on over 0.1 s, not one frame: a compressor spins up, and a line
+      appearing at full amplitude within one frame is what the glitch detection of
+      ``design()`` flags (a ramp of 10 frames or more is not). Events at 0, 40 and 70 s;
+      og 1.
     * ``"og-drift"``: the disturbance stationary (the :func:`micado` lines), the true
       og 1 until 30 s, then ramping to 2 at 90 s and held (a pyramid's optical gain
       drifting with seeing). Event at 30 s.
@@ -494,8 +502,8 @@ def micado_night(night: str = "default", *, duration=None, magnitude=MICADO_MAGN
     vibration_damping : float
         Damping ratio of the named night's lines, in (0, 1) (not used with ``lines``).
         Default 0.001, :func:`micado`'s. At the default magnitude the frozen-time bound
-        of the default night is 16 mas^2 per axis before the 118 Hz line and 42 to 45
-        after it with 0.001; 75 to 78 and 200 to 210 with 0.005.
+        of the default night is 16 to 17 mas^2 per axis before the 118 Hz line and 24 to 25
+        after it with 0.001; 77 to 80 and 112 to 118 with 0.005.
     equivalent_layer : bool
         Use one layer at 9.79 m/s instead of the 35-layer profile. Default False.
     noise : PyramidNoise or None

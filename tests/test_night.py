@@ -176,7 +176,11 @@ def test_default_night_events_and_components():
                                rtol=1e-9, atol=1e-12 * before.values.max())   # rounding
     k118 = np.argmin(np.abs(f - 118.0))
     assert og == 1.0 and after.values[k118, 0] > 1e3 * before.values[k118, 0]
-    np.testing.assert_allclose(after.values[k118], before.values[k118] + scheduled_vibration_psd(
+    # the rest of the PSD at 118 Hz taken at 71 s too (the fan's tail there moves with its
+    # drift, 1e-8 of the total between 69 and 71 s): the new line is the whole difference
+    rest = (night.psds["atm"].values[::2][k118] + 4 * night.psds["windshake"].values[::2][k118]
+            + scheduled_vibration_psd(night.lines[:3], 71.0, [f[k118]], fs=FS)[0])
+    np.testing.assert_allclose(after.values[k118], rest + scheduled_vibration_psd(
         night.lines[3], 71.0, [f[k118]], fs=FS)[0], rtol=1e-9)
     assert night.tip_tilt_strehl(0.0) == pytest.approx(1.0)
     # the named night's lines take vibration_damping, the fan still drifting three widths
