@@ -310,11 +310,24 @@ def subspace(pol, order, *, fs, horizon=None, weighting: str = "cva",
     if r >= 1:
         raise LqgDesignError(f"max_radius must be in (0, 1), got {max_radius!r}")
     y, fs, i = _check(pol, fs, horizon, order, weighting)
+    return _estimate(y, fs, order, i, weighting, r, _projection(y, i, weighting))
+
+
+def _projection(y, i, weighting):
+    """Steps 1 and 2 of the module docstring on the centred ``y``: ``(L, U, s, Lf)``, which
+    every order at horizon ``i`` shares (a search over orders computes them once)."""
+    L = _lq(y, i)
+    U, s, Lf = _weighted_svd(L, i, y.shape[1], weighting)
+    return L, U, s, Lf
+
+
+def _estimate(y, fs, order, i, weighting, r, projection) -> SubspaceResult:
+    """Steps 3 to 5 of the module docstring, from the ``projection`` of :func:`_projection`
+    (the arguments checked by :func:`subspace`)."""
+    L, U, s, Lf = projection
     m = y.shape[1]
     im = i * m
     n = order
-    L = _lq(y, i)
-    U, s, Lf = _weighted_svd(L, i, m, weighting)
     if s[n - 1] <= 1e-12 * s[0]:
         rank = int(np.sum(s > 1e-12 * s[0]))
         raise LqgDesignError(
@@ -330,7 +343,7 @@ def subspace(pol, order, *, fs, horizon=None, weighting: str = "cva",
             f"subspace: the least-squares A had spectral radius {corr.rho_raw:.6g} >= {r:g}; "
             f"refitted under a stability constraint (radius {corr.rho:.6g}, relative change "
             f"{corr.relative_change:.3g}); see SubspaceResult.correction",
-            IdentificationWarning, stacklevel=2)
+            IdentificationWarning, stacklevel=3)
 
     # states on the row space of Q: X_i = Gamma_i^+ O_i, X_{i+1} = Gamma_{i-1}^+ O_{i-1}
     Xi = np.hstack([np.linalg.lstsq(gamma, L[im:, :im], rcond=None)[0], np.zeros((n, m))])

@@ -75,9 +75,13 @@ from .. import _validate as v
 from ..analysis import og_bound, replay_variance
 from ..controllers import lqg
 from ..errors import LqgDesignError, RiccatiError
-from ..identify import ar, default_horizon, noise_variance, remove_noise, subspace
+from ..identify import ar, default_horizon, noise_variance, remove_noise
 from ..identify import refine as refine_model
 from ..identify._outliers import _repair_record
+from ..identify._stabilize import MAX_RADIUS
+from ..identify._subspace import _check as _subspace_check
+from ..identify._subspace import _estimate as _subspace_estimate
+from ..identify._subspace import _projection as _subspace_projection
 from ..loop import Loop
 from ..models import DisturbanceModel
 from ..telemetry import Telemetry
@@ -612,6 +616,7 @@ class _Search:
         self.train = data[:n_train]
         self.fs, self.loop, self.nv, self.method, self.say = fs, loop, nv, method, say
         self.models = {}          # (order, horizon or None) -> _Fit or None
+        self.projections = {}     # subspace horizon -> its projection (identify._subspace)
         self.rows = []
         self.best = None
         self.last_error = None
@@ -657,7 +662,7 @@ class _Search:
                 # held-out score judges the corrected model
                 warnings.simplefilter("ignore")
                 if self.method == "subspace":
-                    result = subspace(self.train, order, fs=self.fs, horizon=horizon)
+                    result = self._subspace(order, horizon)
                 else:
                     result = ar(self.train, order, fs=self.fs)
                 info = remove_noise(result.model, self.nv)
@@ -668,6 +673,16 @@ class _Search:
             entry = None
         self.models[key] = entry
         return entry
+
+    def _subspace(self, order, horizon):
+        """:func:`lqgdesign.identify.subspace` of the training part, with the projection
+        (Hankel covariance, its Cholesky factor and the weighted SVD) computed once per
+        horizon and shared by every order fitted at it: the same result, by the same
+        steps."""
+        y, _, i = _subspace_check(self.train, self.fs, horizon, order)
+        if i not in self.projections:
+            self.projections[i] = _subspace_projection(y, i, "cva")
+        return _subspace_estimate(y, self.fs, order, i, "cva", MAX_RADIUS, self.projections[i])
 
     def score(self, order, horizon, fudge, stage, entry=None, refined=False) -> float:
         entry = entry or self.fit(order, horizon)
