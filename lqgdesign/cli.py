@@ -2,7 +2,9 @@
 
 Commands:
 
-* ``demo``: the data-driven pipeline on the embedded MICADO scenario;
+* ``demo``: the supervisor on a MICADO night against the frozen-time bound (beside the LQG
+  designed once and the integrator), and the data-driven pipeline on the three stationary
+  MICADO cases (in a second process when there are two CPUs);
 * ``design TELEMETRY -o CONTROLLER``: a controller file (and an HTML report) from a
   closed-loop record;
 * ``analyze CONTROLLER``: margins, and with ``--telemetry`` the OG sweep and the residual
@@ -33,9 +35,11 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import importlib.util
 import io
 import json
+import multiprocessing
 import os
 import shlex
 import stat
@@ -43,11 +47,13 @@ import sys
 import tempfile
 import time
 import warnings
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 from astropy.io import fits
 from matplotlib.backend_bases import FigureCanvasBase
+from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from . import analysis, controllers, demo, identify, report, scenarios, tune
@@ -57,6 +63,7 @@ from ._version import VERSION
 from .actuator import Actuator
 from .analysis._og import OG_LIMITS
 from .controllers import _files as _controller_files
+from .controllers._base import as_statespace
 from .disturbances._wfs_noise import MAGNITUDE_RANGE
 from .errors import LqgDesignError, LqgDesignWarning, UnstableError
 from .identify import noise_variance
@@ -148,14 +155,24 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"lqgdesign {VERSION}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
-    p = sub.add_parser("demo", help="integrator vs designed LQG vs bound on the MICADO cases")
+    p = sub.add_parser("demo", help="the supervisor on a MICADO night against the frozen-time "
+                       "bound, then integrator vs designed LQG vs bound on the MICADO cases")
     p.add_argument("--magnitude", type=float, default=MICADO_MAGNITUDE,
                    help="guide-star magnitude")
+    p.add_argument("--night", choices=(*scenarios.MICADO_NIGHTS, "none"), default="default",
+                   help="the supervised night (default: default; none: no night)")
+    p.add_argument("--cases", default="all",
+                   help="stationary MICADO cases: all, none, or a comma-separated list of "
+                        + ", ".join(scenarios.MICADO_CASES))
     p.add_argument("--duration", type=float, default=60.0,
-                   help="seconds of disturbance; the first half records the telemetry")
+                   help="seconds of disturbance of each stationary case; the first half "
+                        "records the telemetry")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--full-search", action="store_true",
                    help="run the fine stages of the order/fudge search (slower)")
+    p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
+                   help="processes: with 2, the stationary cases run beside the night "
+                        "(default: 2 if the machine has 2 CPUs)")
     p.add_argument("--output", default="lqgdesign_demo.png", help="figure file to write")
     p.set_defaults(run=_demo)
 
@@ -276,16 +293,76 @@ def _demo(args) -> int:
         print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", flush=True)
 
     _check_scenario_options(args.duration, args.magnitude)
-    with _Outputs([]) as out:
+    if args.jobs < 1:
+        raise LqgDesignError(f"--jobs must be an integer >= 1, got {args.jobs}")
+    if args.seed < 0:
+        raise LqgDesignError(f"--seed must be an integer >= 0, got {args.seed}")
+    cases = _demo_cases(args.cases)
+    if not cases and args.night == "none":
+        raise LqgDesignError("--night none and --cases none: nothing to show")
+    stationary = {"magnitude": args.magnitude, "duration": args.duration, "seed": args.seed,
+                  "cases": cases, "full_search": args.full_search}
+    with _Outputs([]) as out, contextlib.ExitStack() as stack:
         out.add(args.output, "--output", tuple(
             "." + ext for ext in FigureCanvasBase.get_supported_filetypes()))
-        results = demo.run(magnitude=args.magnitude, duration=args.duration, seed=args.seed,
-                           full_search=args.full_search, progress=progress)
-        print(demo.results_table(results, args.magnitude))
-        out.stage(args.output, lambda p: save_figure(demo.results_figure(results), p, dpi=110))
+        night, results, beside = None, [], None
+        if cases and args.night != "none" and args.jobs > 1:
+            # the stationary cases in a second process while this one runs the night
+            # (spawn: a fresh interpreter; forking a process holding BLAS threads can hang)
+            pool = stack.enter_context(ProcessPoolExecutor(
+                1, mp_context=multiprocessing.get_context("spawn")))
+            beside = pool.submit(_stationary_cases, stationary)
+            progress(f"stationary cases {', '.join(cases)}: in a second process")
+        # one BLAS thread: the matrices are small, and two processes share the cores
+        with threadpool_limits(limits=1):
+            if args.night != "none":
+                night = demo.run_night(night=args.night, magnitude=args.magnitude, seed=args.seed,
+                                       quick=not args.full_search, progress=progress)
+            if beside is not None:
+                results = [_rebuilt_case(r) for r in beside.result()]
+                progress("stationary cases: done")
+            elif cases:
+                results = demo.run(**stationary, progress=progress)
+        if night is not None:
+            print(demo.night_table(night))
+        if results:
+            print(demo.results_table(results, args.magnitude))
+        out.stage(args.output, lambda p: save_figure(
+            demo.results_figure(results, night=night), p, dpi=110))
         out.commit()
     print(f"figure written to {args.output} ({time.perf_counter() - t0:.0f} s in all)")
     return 0
+
+
+def _stationary_cases(options) -> list:
+    """``demo.run(**options)`` in a worker process, with one BLAS thread; the controllers
+    returned as their matrices (a StateSpace does not pickle)."""
+    with threadpool_limits(limits=1):
+        results = demo.run(**options)
+    return [dataclasses.replace(r, controllers=tuple(
+        tuple((*controllers.controller_matrices(c), c.dt) for c in pair)
+        for pair in r.controllers)) for r in results]
+
+
+def _rebuilt_case(res):
+    """A CaseResult of :func:`_stationary_cases` with its controllers rebuilt."""
+    return dataclasses.replace(res, controllers=tuple(
+        tuple(as_statespace(A, B, C, D, 1.0 / dt) for A, B, C, D, dt in pair)
+        for pair in res.controllers))
+
+
+def _demo_cases(text) -> list:
+    """The stationary cases of ``demo --cases``."""
+    if text == "all":
+        return list(scenarios.MICADO_CASES)
+    if text == "none":
+        return []
+    cases = [c.strip() for c in text.split(",")]
+    bad = [c for c in cases if c not in scenarios.MICADO_CASES]
+    if bad or len(set(cases)) != len(cases):
+        raise LqgDesignError(f"--cases must be all, none or distinct cases among "
+                             f"{', '.join(scenarios.MICADO_CASES)}, got {text!r}")
+    return cases
 
 
 def _design(args) -> int:

@@ -1,11 +1,20 @@
-"""The demo: the data-driven pipeline on the MICADO scenario, case by case.
+"""The demo: the supervisor on a MICADO night, then the data-driven pipeline case by case.
 
-For each disturbance case: a first closed loop with an integrator records
-telemetry; the POL is reconstructed from it; :func:`lqgdesign.tune.design`
-identifies a model per axis and tunes order and fudge factor on that POL alone;
-the designed LQG is then scored exactly against the scenario's true PSD, next to
-the best integrator (gain optimised on the same true PSD) and the
-minimum-variance bound, and validated in a fresh closed-loop run.
+The night (:func:`run_night`): a MICADO tip-tilt night whose conditions change
+(:func:`lqgdesign.scenarios.micado_night`: a fan line drifting, a wind gust, a line
+switching on at 70 s) starts under an integrator; a :class:`lqgdesign.tune.Supervisor`
+re-designs the controller from the last window of telemetry at every interval (and on
+drift) and swaps it in when the guard accepts it. It is judged against the frozen-time
+bound (:func:`lqgdesign.analysis.frozen_bound`) on 10 s blocks, beside the LQG designed
+once (the supervisor's first design, kept all night) and the integrator at its best fixed
+gain.
+
+The stationary cases (:func:`run_case`): for each disturbance case, a first closed loop
+with an integrator records telemetry; the POL is reconstructed from it;
+:func:`lqgdesign.tune.design` identifies a model per axis and tunes order and fudge factor
+on that POL alone; the designed LQG is then scored exactly against the scenario's true PSD,
+next to the best integrator (gain optimised on the same true PSD) and the minimum-variance
+bound, and validated in a fresh closed-loop run.
 """
 
 from __future__ import annotations
@@ -17,21 +26,37 @@ from matplotlib.figure import Figure
 
 from . import _validate as v
 from ._simulate import simulate
-from .analysis import minimum_variance, residual_variance
+from .analysis import (
+    FrozenBound,
+    after_events,
+    block_ratios,
+    frozen_bound,
+    minimum_variance,
+    residual_variance,
+)
 from .controllers import integrator
 from .loop import Loop
 from .models import Psd
 from .report._loop_figures import draw_rejection_and_psd
-from .scenarios import MICADO_CASES, MICADO_MAGNITUDE, micado
+from .scenarios import MICADO_CASES, MICADO_MAGNITUDE, micado, micado_night
 from .telemetry import Telemetry
-from .tune import best_integrator_gain, design
+from .tune import Supervisor, best_integrator_gain, design
 
-__all__ = ["AXES", "FIRST_LOOP_GAIN", "AxisResult", "CaseResult", "results_figure",
-           "results_table", "run", "run_case"]
+__all__ = ["AXES", "FIRST_LOOP_GAIN", "NIGHT_BLOCK", "NIGHT_INTERVAL", "NIGHT_LAG",
+           "NIGHT_LATENCY", "NIGHT_START", "NIGHT_WINDOW", "AxisResult", "CaseResult",
+           "NightResult", "night_table", "results_figure", "results_table", "run", "run_case",
+           "run_night"]
 
 #: gain of the integrator that runs the first closed loop (telemetry recording)
 FIRST_LOOP_GAIN = 0.3
 AXES = ("tip", "tilt")
+#: the night's supervisor (s): issue 17's default night settings
+NIGHT_INTERVAL, NIGHT_WINDOW, NIGHT_LATENCY = 5.0, 10.0, 1.0
+#: the night's yardstick (s): blocks of NIGHT_BLOCK from NIGHT_START, settled NIGHT_LAG
+#: after an event
+NIGHT_BLOCK, NIGHT_START, NIGHT_LAG = 10.0, 30.0, 10.0
+#: the controllers of the night, in the order of its table
+NIGHT_CONTROLLERS = ("supervised", "LQG designed once", "integrator")
 
 
 @dataclass(frozen=True)
@@ -168,18 +193,29 @@ def results_table(results, magnitude: float) -> str:
     return "\n".join(lines)
 
 
-def results_figure(results, *, axis: int = 1) -> Figure:
-    """One row per case: rejection functions and open-loop vs residual PSDs of one axis.
+def results_figure(results, *, axis: int = 1, night: NightResult | None = None) -> Figure:
+    """The night (two rows, with ``night``), then one row per case: rejection functions
+    and open-loop vs residual PSDs of one axis.
 
     Parameters
     ----------
     results : sequence of CaseResult
-        As :func:`run` returns.
+        As :func:`run` returns (may be empty with ``night``).
     axis : int
         0 for tip, 1 for tilt.
+    night : NightResult, optional
+        As :func:`run_night` returns.
     """
-    fig = Figure(figsize=(11, 3.6 * len(results)), layout="constrained")
-    rows = np.atleast_2d(fig.subplots(len(results), 2))
+    extra = 0 if night is None else 2
+    n_rows = len(results) + extra
+    if n_rows == 0:
+        raise v.LqgDesignError("results_figure needs at least one case or a night")
+    fig = Figure(figsize=(11, 3.6 * n_rows), layout="constrained")
+    grid = fig.add_gridspec(n_rows, 2)
+    if night is not None:
+        _draw_night([fig.add_subplot(grid[0, :]), fig.add_subplot(grid[1, :])], night, axis)
+    rows = [[fig.add_subplot(grid[extra + j, 0]), fig.add_subplot(grid[extra + j, 1])]
+            for j in range(len(results))]
     for row, res in zip(rows, results, strict=True):
         integ, lqg_ctrl = res.controllers[axis]
         a = res.axes[axis]
@@ -208,6 +244,207 @@ def run(*, magnitude: float = MICADO_MAGNITUDE, duration: float = 60.0, seed=1, 
         raise v.LqgDesignError("seed must be None or an integer here: each case restarts from it")
     return [run_case(c, magnitude=magnitude, duration=duration, seed=seed,
                      full_search=full_search, progress=progress) for c in cases]
+
+
+@dataclass(frozen=True, eq=False)
+class NightResult:
+    """Result of :func:`run_night`.
+
+    Attributes
+    ----------
+    night : Night
+        The night (:func:`lqgdesign.scenarios.micado_night`).
+    frozen : FrozenBound
+        Its frozen-time bound on a 1 s grid.
+    residuals : dict
+        ``{name: (n_steps, 2) residual}`` for the names of :data:`NIGHT_CONTROLLERS`.
+    ratios : dict
+        ``{name: (n_blocks, 2) block ratios}`` (residual mean square over the mean
+        frozen-time bound on blocks of :data:`NIGHT_BLOCK` s from :data:`NIGHT_START`).
+    starts : (n_blocks,) array
+        Start of each block in s.
+    after : (n_blocks,) bool array
+        The blocks that begin :data:`NIGHT_LAG` s or more after an event and hold none.
+    updates : structured array
+        The supervised run's updates (``SimulationResult.updates``).
+    integrator_gain : (2,) array
+        The integrator's fixed gain (the best on the conditions at 0 s).
+    once : tuple
+        ``(order, fudge)`` per axis of the LQG designed once.
+    interval, window, latency : float
+        The supervisor's settings in s.
+    """
+
+    night: object
+    frozen: FrozenBound
+    residuals: dict
+    ratios: dict
+    starts: np.ndarray
+    after: np.ndarray
+    updates: np.ndarray
+    integrator_gain: np.ndarray
+    once: tuple
+    interval: float
+    window: float
+    latency: float
+
+
+class _FirstDesign:
+    """A Supervisor, as the simulator sees it, that keeps its first accepted update (the
+    LQG designed once is the supervisor's first design)."""
+
+    def __init__(self, supervisor):
+        self.supervisor, self.first = supervisor, None
+
+    def __getattr__(self, name):
+        return getattr(self.supervisor, name)
+
+    def update(self, telemetry, controller, *, valid=None):
+        out = self.supervisor.update(telemetry, controller, valid=valid)
+        if out.accepted and self.first is None:
+            self.first = out
+        return out
+
+
+def run_night(*, night: str = "default", magnitude: float = MICADO_MAGNITUDE, duration=None,
+              seed=1, interval: float = NIGHT_INTERVAL, window: float = NIGHT_WINDOW,
+              latency: float = NIGHT_LATENCY, quick: bool = True,
+              progress=None) -> NightResult:
+    """The supervised night against the LQG designed once and the integrator.
+
+    The night starts under the integrator of gain :data:`FIRST_LOOP_GAIN`; the supervisor
+    (``Supervisor(interval=, window=, latency=)``) re-designs from the last ``window`` s
+    every ``interval`` s and on drift. Beside it, on the same disturbance and noise: the
+    supervisor's first accepted controller kept all night (the LQG designed once, from the
+    first window) and the integrator at the gain minimising the residual variance of the
+    conditions frozen at 0 s (:func:`lqgdesign.tune.best_integrator_gain`). Each is scored
+    by its block ratios ``mean r^2 / mean B`` over blocks of :data:`NIGHT_BLOCK` s from
+    :data:`NIGHT_START` s, ``B`` the frozen-time bound (:func:`lqgdesign.analysis.block_ratios`).
+
+    Parameters
+    ----------
+    night : str
+        One of :data:`lqgdesign.scenarios.MICADO_NIGHTS`.
+    magnitude : float
+        Guide-star magnitude.
+    duration : float, optional
+        Length in s (default the night's, 120 s); at least ``NIGHT_START + NIGHT_BLOCK``.
+    seed : None or int
+        Source of the night and of the measurement noise (the same noise for the three
+        controllers).
+    interval, window, latency : float
+        The supervisor's settings in s.
+    quick : bool
+        The supervisor's searches without their fine stages.
+    progress : callable, optional
+        Receives one message string per stage.
+    """
+    if isinstance(seed, np.random.Generator):
+        raise v.LqgDesignError("seed must be None or an integer here")
+    night_seed, noise_seed = np.random.SeedSequence(seed).spawn(2)
+    nt = micado_night(night, magnitude=magnitude, duration=duration,
+                      seed=np.random.default_rng(night_seed))
+    if nt.duration < NIGHT_START + NIGHT_BLOCK:
+        raise v.LqgDesignError(f"duration must be at least {NIGHT_START + NIGHT_BLOCK:g} s "
+                               f"(one block of {NIGHT_BLOCK:g} s from {NIGHT_START:g} s), "
+                               f"got {nt.duration:g}")
+    say = progress or (lambda msg: None)
+    loop, nv, fs = nt.loop, nt.noise_var, nt.fs
+    sup = _FirstDesign(Supervisor(interval=interval, window=window, latency=latency,
+                                  design_options={"fine": False} if quick else None))
+    say(f"night {nt.name}: {nt.duration:g} s under the supervisor (interval {interval:g} s, "
+        f"window {window:g} s, latency {latency:g} s)")
+
+    def noise():                          # the same noise series for every controller
+        return np.random.default_rng(noise_seed)
+
+    start = integrator(FIRST_LOOP_GAIN, fs=fs, n_modes=2)
+    runs = {"supervised": simulate(start, nt.d, loop, nv, seed=noise(), og=nt.og,
+                                   supervisor=sup)}
+    if sup.first is None:
+        raise v.LqgDesignError("the supervisor accepted no controller on this night")
+    say(f"night {nt.name}: the LQG designed once and the integrator on the same night")
+    runs["LQG designed once"] = simulate(sup.first.controller, nt.d, loop, nv, seed=noise(),
+                                         og=nt.og)
+    gain = best_integrator_gain(nt.frozen(0.0)[0], loop, nv)
+    runs["integrator"] = simulate(integrator(gain, fs=fs), nt.d, loop, nv, seed=noise(),
+                                  og=nt.og)
+    say(f"night {nt.name}: the frozen-time bound")
+    fb = frozen_bound(nt, step=1.0)
+    ratios, starts = {}, None
+    for name, r in runs.items():
+        br = block_ratios(r.residual, fb, fs=fs, block=NIGHT_BLOCK, start=NIGHT_START)
+        ratios[name], starts = br.ratio, br.starts
+    after = after_events(starts, nt.events, lag=NIGHT_LAG, block=NIGHT_BLOCK)
+    once = tuple((int(o), float(f)) for o, f in zip(sup.first.order, sup.first.fudge,
+                                                    strict=True))
+    return NightResult(nt, fb, {k: r.residual for k, r in runs.items()}, ratios, starts,
+                       after, runs["supervised"].updates, np.asarray(gain), once, interval,
+                       window, latency)
+
+
+def night_table(res: NightResult) -> str:
+    """The night's table: per controller and axis, the median block ratio, the worst block
+    settled after an event and the night's mean ratio, against the frozen-time bound.
+
+    Parameters
+    ----------
+    res : NightResult
+        As :func:`run_night` returns.
+    """
+    nt, upd = res.night, res.updates
+    lines = [f"MICADO night '{nt.name}', {nt.duration:g} s, events at "
+             + ", ".join(f"{e:g}" for e in nt.events) + f" s; supervisor every "
+             f"{res.interval:g} s on the last {res.window:g} s, latency {res.latency:g} s: "
+             f"{upd.size} updates, {int(np.sum(upd['accepted']))} swaps",
+             f"{'controller':<26}{'axis':<6}{'median':>8}{'worst settled':>15}{'mean':>8}"]
+    for name in NIGHT_CONTROLLERS:
+        ratio = res.ratios[name]
+        label = {"LQG designed once": "LQG designed once",
+                 "integrator": "integrator (best gain)"}.get(name, name)
+        for i, axis in enumerate(AXES):
+            worst = np.max(ratio[res.after, i]) if res.after.any() else np.nan
+            lines.append(f"{label:<26}{axis:<6}{np.median(ratio[:, i]):>8.3g}"
+                         f"{worst:>15.3g}{np.mean(ratio[:, i]):>8.3g}")
+    lines.append(f"ratios: residual mean square / frozen-time bound on {NIGHT_BLOCK:g} s blocks "
+                 f"from {NIGHT_START:g} s (1 = the best controller of each moment); 'worst "
+                 f"settled': blocks {NIGHT_LAG:g} s or more after an event; the LQG designed "
+                 "once is the supervisor's first design (orders "
+                 + ", ".join(f"{o}" for o, _ in res.once) + "); the integrator's gains "
+                 + ", ".join(f"{g:.2f}" for g in res.integrator_gain)
+                 + " are the best on the conditions at 0 s")
+    return "\n".join(lines)
+
+
+def _draw_night(axes, res: NightResult, axis: int) -> None:
+    """The night on two axes: the 1 s mean square of each controller's residual against the
+    frozen-time bound, and the block ratios; swaps and events marked."""
+    nt, fs = res.night, res.night.fs
+    n = int(round(fs))
+    top, bottom = axes
+    for name in NIGHT_CONTROLLERS:
+        r2 = res.residuals[name][:, axis] ** 2
+        k = r2.size // n
+        top.semilogy(np.arange(k) + 0.5, r2[:k * n].reshape(k, n).mean(axis=1), lw=1,
+                     label=name)
+        bottom.semilogy(res.starts + NIGHT_BLOCK / 2, res.ratios[name][:, axis], "o-", ms=3,
+                        lw=1, label=name)
+    top.semilogy(res.frozen.times, res.frozen.variance[:, axis], "k--", lw=1.2,
+                 label="frozen-time bound")
+    bottom.axhline(1.0, color="k", ls="--", lw=1)
+    swaps = res.updates["applied"][res.updates["accepted"]]
+    for ax in axes:
+        for t in swaps[np.isfinite(swaps)]:
+            ax.axvline(t, color="g", lw=0.6, alpha=0.6)
+        for e in nt.events:
+            ax.axvline(e, color="r", lw=0.8, ls=":")
+        ax.set_xlim(0, nt.duration)
+    top.set_ylabel("mas$^2$ (1 s mean square)")
+    bottom.set_ylabel(f"ratio to the bound ({NIGHT_BLOCK:g} s blocks)")
+    bottom.set_xlabel("time [s] (green: swaps; red dotted: events)")
+    top.set_title(f"night '{nt.name}' ({AXES[axis]}): residual against the frozen-time bound")
+    bottom.set_title("block ratios")
+    top.legend(fontsize=7, loc="upper left", ncols=2)
 
 
 def _rms(var) -> float:

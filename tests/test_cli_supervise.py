@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import lqgdesign as lq
+from lqgdesign import demo
 from lqgdesign.cli import main
 from lqgdesign.controllers import load
 
@@ -205,3 +206,34 @@ def test_simulate_on_a_night(tmp_path, capsys):
     # the residual of the equation is the WFS noise: its variance is the night's noise_var
     # (8000 samples: a relative scatter of 2 sqrt(2 / 8000) = 3 % at two sigma)
     np.testing.assert_allclose(w.var(axis=0), night.noise_var, rtol=0.06)
+
+
+def test_demo_night_is_near_the_frozen_bound(tmp_path):
+    # a 40 s default night (one 10 s block from 30 s, settled: the only earlier event is at
+    # 0 s), updates every 10 s on 5 s windows: the supervised residual is within the
+    # issue's 1.3 of the frozen-time bound on a settled block (measured 1.0 to 1.06 on the
+    # 120 s night), and far below the integrator's at its best fixed gain (the lines' ratio
+    # is 20 or more for an integrator)
+    res = demo.run_night(duration=40.0, seed=2, interval=10.0, window=5.0, latency=0.5)
+    assert res.starts.tolist() == [30.0] and res.after.tolist() == [True]
+    sup, integ = res.ratios["supervised"], res.ratios["integrator"]
+    assert np.all(sup < 1.3) and np.all(sup > 0.8)
+    assert np.all(integ > 5 * sup)
+    assert res.updates["accepted"][0] and res.updates["time"][0] == pytest.approx(5.0)
+    text = demo.night_table(res)
+    assert "supervised" in text and "LQG designed once" in text and "integrator" in text
+    out = tmp_path / "night.png"
+    lq.report.save_figure(demo.results_figure([], night=res), out)
+    assert out.stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--cases", "atm,foo"], "--cases"),
+    (["--cases", "none", "--night", "none"], "nothing to show"),
+    (["--jobs", "0"], "--jobs"),
+])
+def test_demo_refuses_bad_options(tmp_path, capsys, argv, words):
+    code, stdout, err = run_cli(["demo", *argv, "--output", tmp_path / "d.png"], capsys)
+    assert code == 2 and stdout == ""
+    one_line(err)
+    assert words in err and not (tmp_path / "d.png").exists()
