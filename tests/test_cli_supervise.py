@@ -237,3 +237,29 @@ def test_demo_refuses_bad_options(tmp_path, capsys, argv, words):
     assert code == 2 and stdout == ""
     one_line(err)
     assert words in err and not (tmp_path / "d.png").exists()
+
+
+def test_the_state_is_covered_by_the_file_checks(files, tmp_path):
+    # S0 rides in the controller file (FITS HDU or NPZ array) under its integrity checks:
+    # a file whose S0 was changed is refused by controllers.load like any damaged file
+    from astropy.io import fits
+
+    from lqgdesign import cli
+
+    _, _, _, new = files
+    cf = load(new)
+    with np.load(new) as z:
+        s0 = z["S0"]
+        arrays = {k: z[k] for k in z.files}
+    path = tmp_path / "c.fits"
+    cli._save_with_state(cf.controller, path, s0, {"GUARD": "test"}, delay=2)
+    assert np.array_equal(fits.getdata(path, "S0"), s0) and load(path).header["GUARD"] == "test"
+    with fits.open(path) as hdul:
+        hdul["S0"].data[0] += 1.0
+        hdul.writeto(tmp_path / "changed.fits", output_verify="ignore")
+    with pytest.raises(lq.errors.DataFileError):
+        load(tmp_path / "changed.fits")
+    arrays["S0"] = s0 + 1.0
+    np.savez(tmp_path / "changed.npz", **arrays)
+    with pytest.raises(lq.errors.DataFileError):
+        load(tmp_path / "changed.npz")
