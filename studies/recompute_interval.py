@@ -23,12 +23,18 @@ Each point's figure is the night's mean residual, the mean square of the residua
 frozen-time bound of those blocks (:func:`lqgdesign.analysis.frozen_bound`,
 :func:`lqgdesign.analysis.block_ratios`); also the worst mode's median block ratio, its
 worst block beginning 10 s or more after an event (:func:`lqgdesign.analysis.after_events`),
-the updates made and accepted, and each update's CPU time (one BLAS thread). The optimum is
-the supervised point of the smallest ratio. Writes ``recompute_interval.csv`` (the sweep's
-output, one row per point, with its identity in ``recompute_interval.csv.json``: run again
-with the same options and folder, an interrupted run resumes; with other options, it is
-refused: give another folder) and ``recompute_interval.png``, and prints the table and the
-optimum. An interval of 0 in the table means never.
+and the mean over those settled blocks alone (mean residual over mean bound), the updates
+made and accepted, and each update's CPU time (one BLAS thread; the largest after the first,
+whose full search is the longest). Two optima are printed: the supervised point of the
+smallest night ratio (the issue's figure), and that of the smallest settled ratio, since the
+night's mean is dominated by the block in which a line appears, whose ratio depends on when
+the line comes relative to the updates as much as on the interval.
+
+Writes ``recompute_interval.csv`` (the sweep's output, one row per point, with its identity
+in ``recompute_interval.csv.json``: run again with the same options and folder, an
+interrupted run resumes; with other options, it is refused: give another folder) and
+``recompute_interval.png``, and prints the table and the optima. An interval of 0 in the
+table means never.
 
 ``--quick``: a 24 s night whose gust comes at 6 s and whose 118 Hz line switches on at 14 s,
 window 3 s, 3 s blocks from 6 s, intervals 3 s and never, a small design search, serially
@@ -68,7 +74,8 @@ QUICK = {"block": 3.0, "start": 6.0, "lag": 3.0, "pol_seconds": 6.0, "duration":
 QUICK_INTERVALS, QUICK_WINDOWS = (3.0, 0.0), (3.0,)
 QUICK_DESIGN = {"orders": (8, 16), "fudges": (0.3, 3.0), "fine": False}
 RESULTS = ["mean_residual", "mean_bound", "ratio", "median_ratio", "after_event_ratio",
-           "n_updates", "n_accepted", "update_cpu_s", "update_cpu_max_s", "diverged"]
+           "settled_ratio", "n_updates", "n_accepted", "update_cpu_s", "update_cpu_max_s",
+           "update_cpu_warm_max_s", "diverged"]
 
 # (night, seed, quick) -> (Night, FrozenBound), filled once per process. A plain dict, not
 # functools.lru_cache: a cache wrapper pickles by reference to this script, which the
@@ -165,9 +172,12 @@ def night_point(controller, interval, window, drift, night, night_seed, latency,
                 "median_ratio": float(np.max(np.median(br.ratio, axis=0))),
                 "after_event_ratio": float(np.max(br.ratio[after])) if after.any()
                 else math.nan,
+                "settled_ratio": float(np.mean(br.residual[after]) / np.mean(br.bound[after]))
+                if after.any() else math.nan,
                 "n_updates": len(cpu), "n_accepted": n_acc,
                 "update_cpu_s": float(np.mean(cpu)) if cpu else math.nan,
                 "update_cpu_max_s": float(np.max(cpu)) if cpu else math.nan,
+                "update_cpu_warm_max_s": float(np.max(cpu[1:])) if len(cpu) > 1 else math.nan,
                 "diverged": not bool(np.all(np.isfinite(run.residual)))}
 
 
@@ -189,10 +199,11 @@ def run(night="default", seed=1, intervals=INTERVALS, windows=WINDOWS, latency=L
                     scheduler=scheduler, n_workers=workers, seed=seed, output=output)
 
 
-def optimum(table):
-    """The supervised row of the smallest ratio (a diverged run never)."""
-    sup = table[(table["controller"] == "supervised") & ~table["diverged"].astype(bool)]
-    return sup.loc[sup["ratio"].idxmin()] if len(sup) else None
+def optimum(table, column="ratio"):
+    """The supervised row of the smallest ``column`` (a diverged run never)."""
+    sup = table[(table["controller"] == "supervised") & ~table["diverged"].astype(bool)
+                & np.isfinite(table[column])]
+    return sup.loc[sup[column].idxmin()] if len(sup) else None
 
 
 def _interval_text(x) -> str:
@@ -238,8 +249,8 @@ def figure(table) -> Figure:
 
 def report(table) -> list[str]:
     lines = [f"{'controller':>17} {'interval':>8} {'window':>6} {'drift':>5} "
-             f"{'mean mas2':>9} {'ratio':>7} {'median':>7} {'settled':>7} {'upd':>4} "
-             f"{'acc':>4} {'cpu s':>6}"]
+             f"{'mean mas2':>9} {'ratio':>7} {'median':>7} {'settled':>7} {'worst':>7} "
+             f"{'upd':>4} {'acc':>4} {'cpu s':>6} {'warm max':>8}"]
     for r in table.to_dict("records"):
         sup = r["controller"] == "supervised"
         interval = _interval_text(r["interval"]) if sup else ""
@@ -248,19 +259,25 @@ def report(table) -> list[str]:
         lines.append(
             f"{r['controller']:>17} {interval:>8} {window:>6} {drift:>5} "
             f"{r['mean_residual']:9.4g} "
-            f"{r['ratio']:7.3g} {r['median_ratio']:7.3g} {r['after_event_ratio']:7.3g} "
-            f"{r['n_updates']:4d} {r['n_accepted']:4d} {r['update_cpu_s']:6.2g}")
-    best = optimum(table)
-    if best is not None:
-        others = ", ".join(
-            f"{b} {table.loc[table['controller'] == b, 'ratio'].iloc[0]:.3g}"
-            for b in BASELINES if (table["controller"] == b).any())
+            f"{r['ratio']:7.3g} {r['median_ratio']:7.3g} {r['settled_ratio']:7.3g} "
+            f"{r['after_event_ratio']:7.3g} {r['n_updates']:4d} {r['n_accepted']:4d} "
+            f"{r['update_cpu_s']:6.2g} {r['update_cpu_warm_max_s']:8.2g}")
+    others = ", ".join(
+        f"{b} {table.loc[table['controller'] == b, 'ratio'].iloc[0]:.3g}"
+        for b in BASELINES if (table["controller"] == b).any())
+    for column, what in (("ratio", "the night's mean"),
+                         ("settled_ratio", "the settled blocks' mean")):
+        best = optimum(table, column)
+        if best is None:
+            continue
         lines.append(
-            f"optimum: interval {_interval_text(best['interval'])}, window "
+            f"optimum by {what}: interval {_interval_text(best['interval'])}, window "
             f"{best['window']:g} s, drift {'on' if best['drift'] else 'off'}: mean residual "
             f"{best['mean_residual']:.4g} mas^2, {best['ratio']:.3g} x the mean frozen-time "
-            f"bound (beside it: {others}); an update's CPU time {best['update_cpu_s']:.2g} s "
-            f"on average, {best['update_cpu_max_s']:.2g} s at most")
+            f"bound, {best['settled_ratio']:.3g} x once settled (beside it: {others}); an "
+            f"update's CPU time {best['update_cpu_s']:.2g} s on average, "
+            f"{best['update_cpu_warm_max_s']:.2g} s at most after the first "
+            f"({best['update_cpu_max_s']:.2g} s with it)")
     return lines
 
 
