@@ -228,8 +228,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="the new controller file (.fits or .npz), written only when the guard "
                         "accepts it, with its initial state (HDU or array S0)")
     p.add_argument("--report", help="HTML report of the new controller (written with it)")
-    p.add_argument("--og-range", help="LO:HI, accept only a controller stable over this og "
-                   "interval")
+    p.add_argument("--og-range", help="LO:HI, design robust over this og interval and accept "
+                   "only a controller stable over it")
     p.add_argument("--margin", type=float, default=0.02,
                    help="relative held-out improvement the new controller must show "
                         "(default 0.02)")
@@ -249,8 +249,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="seconds from an update to the swap (the computing time)")
     p.add_argument("--probe", choices=("none", "auto"), default="none",
                    help="auto: run an og probe chosen by the supervisor")
-    p.add_argument("--og-range", help="LO:HI, accept only controllers stable over this og "
-                   "interval")
+    p.add_argument("--og-range", help="LO:HI, designs robust over this og interval, accepted "
+                   "only if stable over it")
     p.add_argument("--no-drift", action="store_true", help="no early update on drift")
     p.add_argument("--gain", type=float, default=_START_GAIN,
                    help=f"gain of the integrator the night starts with (default {_START_GAIN})")
@@ -583,7 +583,9 @@ def _redesign(args) -> int:
                 f"{tel.n_steps - tel.delay}")
         given = _given_noise_var(args.noise_var, tel)
         previous, method = _previous_designs(cf.header, cf.n_modes)
-        options = {"fine": not args.quick} | ({"method": method} if method else {})
+        # --og-range as in design: a robust design, and the guard checks its stability
+        options = ({"fine": not args.quick} | ({"method": method} if method else {})
+                   | ({"og_range": og_range} if og_range else {}))
         # one update of a Supervisor whose window is the whole dump: the same guard, scores
         # and transfer state as on line
         sup = tune.Supervisor(interval=tel.n_steps / tel.fs, window=tel.n_steps / tel.fs,
@@ -673,7 +675,8 @@ def _supervise(args) -> int:
         sup = tune.Supervisor(interval=args.interval, window=args.window, latency=args.latency,
                               og_range=og_range, probe="auto" if args.probe == "auto" else None,
                               drift=not args.no_drift,
-                              design_options={"fine": False} if args.quick else None)
+                              design_options=({"fine": False} if args.quick else {})
+                              | ({"og_range": og_range} if og_range else {}))
         run = simulate(start, night.d, night.loop, night.noise_var, seed=noise_seed,
                        og=night.og, supervisor=sup)
         frozen = analysis.frozen_bound(night, step=1.0)
