@@ -36,12 +36,16 @@ Pipeline
        need a past longer than ``3 x order`` samples). Then a geometric set of
        orders (2 to 64 states, more for several modes; with the default set the
        scan stops after ``PATIENCE`` orders in a row that did not improve) at
-       that horizon, times half-decade fudges from 0.1 to 1e4; then the orders
-       between the best one's neighbours, the horizons a factor ``sqrt(2)``
-       around the best one at the best order, and a bounded Brent search of
-       ``log10(fudge)`` around the best fudge. With ``refine=True`` the best
-       model is refined by :func:`lqgdesign.identify.refine` (prediction
-       error ``delay`` steps ahead, the LQG's horizon) and kept if it scores better.
+       that horizon, times half-decade fudges from 0.1 to 1e4 (each model's grid
+       walked downhill to a grid minimum from the point nearest the best fudge so
+       far, the score being unimodal in ``log(fudge)``: 3 or 4 of the 11); then
+       the orders between the best one's neighbours, the horizons a factor
+       ``sqrt(2)`` around the best one at the best order, and a bounded Brent search
+       of ``log10(fudge)`` around the best fudge. The subspace projection of a
+       horizon is computed once for all the orders fitted at it. With
+       ``refine=True`` the best model is refined by
+       :func:`lqgdesign.identify.refine` (prediction error ``delay`` steps ahead,
+       the LQG's horizon) and kept if it scores better.
     5. Warm start (``previous=``: an earlier :class:`Design`, or the order, horizon and
        fudge of a controller file's header). Stage 4 is replaced by a search of the
        previous design's neighbourhood: the previous order and its two neighbours
