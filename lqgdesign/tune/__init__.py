@@ -19,8 +19,11 @@ from ._design import (
     HORIZON_TIMES,
     PILOT_ORDER,
     ROBUST_SCORE_POINTS,
+    WARM_FUDGE_SPAN,
+    WARM_MAX_STEPS,
     Design,
     design,
+    previous_from_header,
 )
 from ._gain import best_integrator_gain
 from ._hybrid import HYBRID_GAIN_GRID, HYBRID_LEAK, HybridDesign, design_hybrid
@@ -49,6 +52,6 @@ __all__ = [
     "HybridDesign", "IntegratorTuning", "OG_MAX_REL_STD", "OPT_POINTS", "PILOT_ORDER",
     "PROBE_COST", "PROBE_FREQ_STEP", "RETUNE_DAMPINGS", "RETUNE_GAINS", "RETUNE_LINE_CONTRAST",
     "ProbeDesign", "ROBUST_GRID_POINTS", "ROBUST_SCORE_POINTS", "RobustLqg", "Supervisor",
-    "Update", "best_integrator_gain", "design", "design_hybrid", "design_probe", "robust_lqg",
-    "tune_integrator",
+    "Update", "WARM_FUDGE_SPAN", "WARM_MAX_STEPS", "best_integrator_gain", "design",
+    "design_hybrid", "design_probe", "previous_from_header", "robust_lqg", "tune_integrator",
 ]

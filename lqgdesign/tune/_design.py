@@ -93,7 +93,8 @@ from ._robust import check_og_range, margin_range, robust_lqg
 
 __all__ = ["CANDIDATE_DTYPE", "COARSE_FUDGES", "COARSE_ORDERS", "DESIGN_HOLDOUT",
            "DESIGN_METHODS", "DESIGN_MIN_STEPS", "HORIZON_TIMES", "PILOT_ORDER",
-           "ROBUST_SCORE_POINTS", "Design", "design"]
+           "ROBUST_SCORE_POINTS", "WARM_FUDGE_SPAN", "WARM_MAX_STEPS", "Design", "design",
+           "previous_from_header"]
 
 #: default coarse orders (states for one mode)
 COARSE_ORDERS = (2, 4, 6, 8, 12, 16, 24, 32, 48, 64)
