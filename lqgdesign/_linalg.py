@@ -16,30 +16,87 @@ def freqresp(A, B, C, D, z) -> np.ndarray:
     Schur form ``A = Q T Q^*`` (unitary ``Q``, so backward stable even for
     defective or nearly defective ``A``), by back substitution vectorised over
     the frequencies, ``O(n^2)`` per point. When the eigenvectors of ``A`` are
-    very well conditioned the cheaper modal form is used instead.
+    very well conditioned the cheaper modal form is used instead. One call is
+    :class:`Response` built and evaluated once; build it yourself to evaluate the
+    same system at many separate points.
     """
-    A, B, C, D = (np.asarray(m, dtype=float) for m in (A, B, C, D))
-    z = np.atleast_1d(np.asarray(z, dtype=complex))
-    n = A.shape[0]
-    if n == 0:
-        return np.broadcast_to(D.astype(complex), (z.size,) + D.shape).copy()
-    # diagonal balancing (exact: powers of 2) shrinks the error of both routes
-    A, (scale, _) = sla.matrix_balance(A, permute=False, separate=True)
-    B, C = B / scale[:, None], C * scale[None, :]
-    lam, V = np.linalg.eig(A)
-    if np.linalg.cond(V) < _MODAL_COND:
-        Bm = np.linalg.solve(V, B)
-        inv = 1.0 / (z[:, None] - lam[None, :])
-        return np.einsum("pi,fi,im->fpm", C @ V, inv, Bm) + D
-    T, Q = sla.schur(A, output="complex")
-    Bq = Q.conj().T @ B                      # (n, m)
-    X = np.empty((n, z.size, B.shape[1]), dtype=complex)
-    for i in range(n - 1, -1, -1):           # (z I - T) X = Bq, T upper triangular
-        acc = np.broadcast_to(Bq[i], (z.size, B.shape[1])).copy()
-        if i < n - 1:
-            acc += np.einsum("j,jfm->fm", T[i, i + 1:], X[i + 1:])
-        X[i] = acc / (z - T[i, i])[:, None]
-    return np.einsum("pi,ifm->fpm", C @ Q, X) + D
+    return Response(A, B, C, D)(z)
+
+
+class Response:
+    """The frequency response of one state-space system, factorised once (private).
+
+    The balancing, the eigendecomposition and, unless the eigenvectors are very well
+    conditioned, the complex Schur form ``A = Q T Q^*`` are computed at construction;
+    each evaluation of ``H(z) = C (z I - A)^{-1} B + D`` is then a diagonal scaling
+    (modal form, ``H = C V (z I - Λ)^{-1} V^{-1} B + D``) or a triangular solve
+    (``H = C Q (z I - T)^{-1} Q^* B + D``), ``O(n^2)`` per point.
+
+    Calling it on an array of points does exactly the arithmetic of :func:`freqresp`;
+    :meth:`at` evaluates one point with one LAPACK triangular solve, the same to rounding,
+    for root finders that ask for one frequency at a time.
+    """
+
+    def __init__(self, A, B, C, D):
+        A, B, C, D = (np.asarray(m, dtype=float) for m in (A, B, C, D))
+        self.n, self.D = A.shape[0], D
+        self.modal = False
+        if self.n == 0:
+            return
+        # diagonal balancing (exact: powers of 2) shrinks the error of both routes
+        A, (scale, _) = sla.matrix_balance(A, permute=False, separate=True)
+        B, C = B / scale[:, None], C * scale[None, :]
+        lam, V = np.linalg.eig(A)
+        if np.linalg.cond(V) < _MODAL_COND:
+            self.modal = True
+            self.lam, self.CV, self.Bm = lam, C @ V, np.linalg.solve(V, B)
+            return
+        T, Q = sla.schur(A, output="complex")
+        self.T, self.Bq, self.CQ = T, Q.conj().T @ B, C @ Q
+
+    def __call__(self, z) -> np.ndarray:
+        """``H`` at the points ``z``, shape (nz, p, m)."""
+        z = np.atleast_1d(np.asarray(z, dtype=complex))
+        D = self.D
+        if self.n == 0:
+            return np.broadcast_to(D.astype(complex), (z.size,) + D.shape).copy()
+        if self.modal:
+            inv = 1.0 / (z[:, None] - self.lam[None, :])
+            return np.einsum("pi,fi,im->fpm", self.CV, inv, self.Bm) + D
+        n, T, Bq = self.n, self.T, self.Bq
+        X = np.empty((n, z.size, Bq.shape[1]), dtype=complex)
+        for i in range(n - 1, -1, -1):           # (z I - T) X = Bq, T upper triangular
+            acc = np.broadcast_to(Bq[i], (z.size, Bq.shape[1])).copy()
+            if i < n - 1:
+                acc += np.einsum("j,jfm->fm", T[i, i + 1:], X[i + 1:])
+            X[i] = acc / (z - T[i, i])[:, None]
+        return np.einsum("pi,ifm->fpm", self.CQ, X) + D
+
+    def siso(self, z) -> np.ndarray:
+        """``H`` of a single-input single-output system at the points ``z``, shape (nz,).
+
+        The modal route as one matrix-vector product (the same to rounding as
+        :meth:`__call__`, several times faster on dense grids); the Schur route as there.
+        """
+        if self.n and self.modal:
+            z = np.atleast_1d(np.asarray(z, dtype=complex))
+            return (1.0 / (z[:, None] - self.lam[None, :])) @ (self.CV[0] * self.Bm[:, 0]) \
+                + self.D[0, 0]
+        return self(z)[:, 0, 0]
+
+    def at(self, z: complex) -> np.ndarray:
+        """``H(z)`` at one point, shape (p, m)."""
+        z = complex(z)
+        if self.n == 0:
+            return self.D.astype(complex)
+        if self.modal:
+            return (self.CV / (z - self.lam)) @ self.Bm + self.D
+        # (T - z I) X = -Bq: one back substitution in LAPACK (trtrs)
+        try:
+            X = sla.solve_triangular(self.T - z * np.eye(self.n), -self.Bq, check_finite=False)
+        except np.linalg.LinAlgError:        # z on an eigenvalue: the inf/nan of __call__
+            return self(z)[0]
+        return self.CQ @ X + self.D
 
 
 def spectral_radius(A) -> float:

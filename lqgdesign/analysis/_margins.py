@@ -23,7 +23,7 @@ import control
 import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 
-from .._linalg import freqresp
+from .._linalg import Response
 from ..controllers._base import controller_matrices, is_decoupled, mode_matrices
 from ..errors import LqgDesignError
 from ..loop import Loop, require_loop
@@ -117,15 +117,24 @@ def margins(controller, loop: Loop, *, n_grid: int = 20001) -> list[Margins]:
     return out
 
 
-def _siso_margins(mats, loop: Loop, n_grid: int) -> Margins:
+def _siso_margins(mats, loop: Loop, n_grid: int, response=Response) -> Margins:
+    """Margins of one mode's loop ``(A, b, c, d)``; ``response(A, b, c, d)`` factorises the
+    controller once (:class:`~lqgdesign._linalg.Response`), and the grid and every root-finder
+    evaluation of ``L(f) = og z^{-delay} C(z)`` reuse that factorisation."""
     fs, og, dl = loop.fs, float(loop.og), loop.delay
     ctrl = control.ss(*mats, 1.0 / fs)
     stable = closed_loop_matrices(ctrl, loop).stable
+    H = response(*mats)
 
     def L(f):
-        f = np.atleast_1d(f)
-        z = np.exp(2j * np.pi * f / fs)
-        return og * z ** (-dl) * freqresp(*mats, z)[:, 0, 0]
+        # the grid, vectorised over the frequencies
+        z = np.exp(2j * np.pi * np.atleast_1d(f) / fs)
+        return og * z ** (-dl) * H.siso(z)
+
+    def L1(x):
+        # one frequency, for the root finders
+        z = np.exp(2j * np.pi * float(x) / fs)
+        return og * z ** (-dl) * complex(H.at(z)[0, 0])
 
     f = np.unique(np.concatenate([np.linspace(0, fs / 2, n_grid),
                                   np.geomspace(fs * 1e-7, fs / 2, n_grid // 4)]))
@@ -141,8 +150,8 @@ def _siso_margins(mats, loop: Loop, n_grid: int) -> Margins:
     # phase crossovers: Im L = 0 with Re L < 0, plus the real end points
     ks = []
     for j in crossings(Lf.imag):
-        fc = brentq(lambda x: L(x)[0].imag, f[j], f[j + 1], xtol=1e-12 * fs)
-        val = L(fc)[0]
+        fc = brentq(lambda x: L1(x).imag, f[j], f[j + 1], xtol=1e-12 * fs)
+        val = L1(fc)
         if val.real < 0:
             ks.append(-1.0 / val.real)
     for end in (0, -1):
@@ -155,8 +164,8 @@ def _siso_margins(mats, loop: Loop, n_grid: int) -> Margins:
     mag = np.abs(Lf) - 1.0
     pm, fcross, dm = np.inf, np.nan, np.inf
     for j in crossings(mag):
-        fc = brentq(lambda x: abs(L(x)[0]) - 1.0, f[j], f[j + 1], xtol=1e-12 * fs)
-        lag = (np.angle(L(fc)[0]) + np.pi) % (2 * np.pi)
+        fc = brentq(lambda x: abs(L1(x)) - 1.0, f[j], f[j + 1], xtol=1e-12 * fs)
+        lag = (np.angle(L1(fc)) + np.pi) % (2 * np.pi)
         if min(lag, 2 * np.pi - lag) < np.radians(pm):
             pm, fcross = float(np.degrees(min(lag, 2 * np.pi - lag))), float(fc)
         if fc > 0:
@@ -168,7 +177,7 @@ def _siso_margins(mats, loop: Loop, n_grid: int) -> Margins:
     lo, hi = f[max(j - 1, 0)], f[min(j + 1, f.size - 1)]
     mm = float(dist[j])
     if hi > lo:
-        res = minimize_scalar(lambda x: abs(1.0 + L(x)[0]), bounds=(lo, hi), method="bounded",
+        res = minimize_scalar(lambda x: abs(1.0 + L1(x)), bounds=(lo, hi), method="bounded",
                               options={"xatol": 1e-10 * fs})
         mm = min(mm, float(res.fun))
     if not stable:
