@@ -4,7 +4,7 @@ Commands:
 
 * ``demo``: the supervisor on a MICADO night against the frozen-time bound (beside the LQG
   designed once and the integrator), and the data-driven pipeline on the three stationary
-  MICADO cases (in a second process when there are two CPUs);
+  MICADO cases (in a second process with ``--jobs 2``);
 * ``design TELEMETRY -o CONTROLLER``: a controller file (and an HTML report) from a
   closed-loop record;
 * ``analyze CONTROLLER``: margins, and with ``--telemetry`` the OG sweep and the residual
@@ -161,6 +161,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="guide-star magnitude")
     p.add_argument("--night", choices=(*scenarios.MICADO_NIGHTS, "none"), default="default",
                    help="the supervised night (default: default; none: no night)")
+    p.add_argument("--interval", type=float, default=demo.NIGHT_INTERVAL,
+                   help=f"seconds between the supervisor's updates (default "
+                        f"{demo.NIGHT_INTERVAL:g}; the drift trigger updates early)")
     p.add_argument("--cases", default="all",
                    help="stationary MICADO cases: all, none, or a comma-separated list of "
                         + ", ".join(scenarios.MICADO_CASES))
@@ -170,9 +173,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--full-search", action="store_true",
                    help="run the fine stages of the order/fudge search (slower)")
-    p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
-                   help="processes: with 2, the stationary cases run beside the night "
-                        "(default: 2 if the machine has 2 CPUs)")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="processes: with 2, the stationary cases run in a second process "
+                        "beside the night (default 1: they take a fifth of the time, and a "
+                        "second interpreter costs about as much on a loaded machine)")
     p.add_argument("--output", default="lqgdesign_demo.png", help="figure file to write")
     p.set_defaults(run=_demo)
 
@@ -297,6 +301,8 @@ def _demo(args) -> int:
         raise LqgDesignError(f"--jobs must be an integer >= 1, got {args.jobs}")
     if args.seed < 0:
         raise LqgDesignError(f"--seed must be an integer >= 0, got {args.seed}")
+    if not (np.isfinite(args.interval) and args.interval > 0):
+        raise LqgDesignError(f"--interval must be a time in s > 0, got {args.interval:g}")
     cases = _demo_cases(args.cases)
     if not cases and args.night == "none":
         raise LqgDesignError("--night none and --cases none: nothing to show")
@@ -316,7 +322,8 @@ def _demo(args) -> int:
         # one BLAS thread: the matrices are small, and two processes share the cores
         with threadpool_limits(limits=1):
             if args.night != "none":
-                night = demo.run_night(night=args.night, magnitude=args.magnitude, seed=args.seed,
+                night = demo.run_night(night=args.night, magnitude=args.magnitude,
+                                       seed=args.seed, interval=args.interval,
                                        quick=not args.full_search, progress=progress)
             if beside is not None:
                 results = [_rebuilt_case(r) for r in beside.result()]
@@ -746,15 +753,14 @@ def _night_summary(args, night, run, summary, paths, seconds) -> str:
 
 
 def _previous_designs(header, m):
-    """Per mode, the ``{order, horizon, fudge}`` of a controller file's header (None for a
-    mode without them: an integrator, a file saved without its design), and the method."""
+    """Per mode, the ``previous=`` of design() from a controller file's header
+    (:func:`lqgdesign.tune.previous_from_header`; None for a mode without one: an
+    integrator, a file saved without its design), and the header's method."""
     out = []
-    for i in range(1, m + 1):
-        keys = (f"ORDER{i}", f"HORIZ{i}", f"FUDGE{i}")
-        if header.get(f"KIND{i}") == "LQG" and all(k in header for k in keys):
-            out.append({"order": header[keys[0]], "horizon": header[keys[1]],
-                        "fudge": header[keys[2]]})
-        else:
+    for i in range(m):
+        try:
+            out.append(tune.previous_from_header(header, i))
+        except LqgDesignError:
             out.append(None)
     method = header.get("METHOD")
     return out, (method if method in tune.DESIGN_METHODS else None)

@@ -231,6 +231,7 @@ def test_demo_night_is_near_the_frozen_bound(tmp_path):
     (["--cases", "atm,foo"], "--cases"),
     (["--cases", "none", "--night", "none"], "nothing to show"),
     (["--jobs", "0"], "--jobs"),
+    (["--interval", "0"], "--interval"),
 ])
 def test_demo_refuses_bad_options(tmp_path, capsys, argv, words):
     code, stdout, err = run_cli(["demo", *argv, "--output", tmp_path / "d.png"], capsys)
