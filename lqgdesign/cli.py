@@ -674,11 +674,15 @@ def _supervise(args) -> int:
                                      np.random.SeedSequence(args.seed).spawn(2))
         night = scenarios.micado_night(night_name, duration=duration, magnitude=args.magnitude,
                                        seed=scenario_seed)
-        for og in (float(night.og.min()), float(night.og.max())):
-            if not analysis.is_stable(start, night.loop.with_og(og)):
-                raise UnstableError(_unstable(start, night.loop.with_og(og),
-                                              f"integrator:{args.gain:g}",
-                                              gain_leak=(args.gain, 1.0)))
+        og_max = float(night.og.max())
+        if not analysis.is_stable(start, night.loop.with_og(og_max)):
+            # the integrator's loop is stable for og g below g_ref times its upper margin
+            g_ref = 1e-3
+            mg = analysis.margins(controllers.integrator(g_ref, fs=fs), Loop(fs, delay))[0]
+            raise UnstableError(
+                f"--gain {args.gain:g}: the starting integrator's loop is unstable at the "
+                f"night's largest og {og_max:g}; it is stable for --gain in (0, "
+                f"{g_ref * mg.gain_margin_upper / og_max:.4g})")
         sup = tune.Supervisor(interval=args.interval, window=args.window, latency=args.latency,
                               og_range=og_range, probe="auto" if args.probe == "auto" else None,
                               drift=not args.no_drift,

@@ -180,7 +180,11 @@ def test_supervise_refuses_bad_options(tmp_path, capsys):
                         (["--scenario", "micado:night", "--interval", "0"], "--interval"),
                         (["--scenario", "micado:night", "--window", "20"], "at most"),
                         (["--scenario", "micado:night", "--window", "3", "--latency", "-1"],
-                         "--latency")):
+                         "--latency"),
+                        # og reaches 2 at 90 s: the loop og g z^-2 / (1 - z^-1) is stable
+                        # for og g < 1 (delay 2), so g < 0.5
+                        (["--scenario", "micado:night-og-drift", "--duration", "100",
+                          "--window", "3", "--gain", "0.6"], "stable for --gain in (0, 0.5)")):
         code, stdout, err = run_cli([*base, *argv], capsys)
         assert code == 2 and stdout == ""
         one_line(err)
