@@ -157,3 +157,25 @@ def test_at_a_pole_is_not_finite():
     H = Response(*controller_matrices(_lowpass_integrator(0.3, 0.9)))
     with np.errstate(divide="ignore", invalid="ignore"):
         assert not np.isfinite(H.at(1.0)).all()
+
+
+def test_margins_do_not_depend_on_the_realisation():
+    # The margins are properties of the transfer function: equal, to rounding, on similar
+    # realisations (T A T^-1, T B, C T^-1) whose rounding differs. On about 1 in 70 of them
+    # Im L(fs/2), zero but for rounding, has one sign on the grid and the other at one
+    # point, which once broke the crossing's bracket; each must still give the margins.
+    # Tolerance: the transforms' condition numbers are below 1e3, so the responses agree to
+    # ~1e-12 and the roots (brentq to 1e-12 fs) well within 1e-9.
+    loop = lq.Loop(FS, 2)
+    ctrl = lq.lqg(V(2.0, 0.4, 5.0, fs=FS) + V(45.0, 0.01, 2.0, fs=FS), loop, 0.3)
+    A, B, C, D = mode_matrices(*controller_matrices(ctrl), 0)
+    want = _margins._siso_margins((A, B, C, D), loop, 20001)
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        T = np.eye(A.shape[0]) + 0.3 * rng.standard_normal(A.shape)
+        assert np.linalg.cond(T) < 1e3
+        Ti = np.linalg.inv(T)
+        got = _margins._siso_margins((T @ A @ Ti, T @ B, C @ Ti, D), loop, 20001)
+        for field in FIELDS:
+            assert getattr(got, field) == pytest.approx(getattr(want, field), rel=1e-9,
+                                                        abs=0.0, nan_ok=True), field

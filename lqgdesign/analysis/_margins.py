@@ -143,6 +143,14 @@ def _siso_margins(mats, loop: Loop, n_grid: int, response=Response) -> Margins:
     ok = np.isfinite(Lf)
     f, Lf = f[ok], Lf[ok]
 
+    def root(g, values, j):
+        # brentq on [f_j, f_j+1] given the grid's values of opposite signs at the ends: the
+        # one-point route differs from the grid's by rounding, which decides the sign where
+        # g is ~0 at a grid point (Im L at fs/2 for a real controller)
+        a, b, ga, gb = f[j], f[j + 1], values[j], values[j + 1]
+        return brentq(lambda x: ga if x == a else gb if x == b else g(x), a, b,
+                      xtol=1e-12 * fs)
+
     def crossings(values):
         idx = np.nonzero(np.sign(values[:-1]) * np.sign(values[1:]) < 0)[0]
         return idx
@@ -150,7 +158,7 @@ def _siso_margins(mats, loop: Loop, n_grid: int, response=Response) -> Margins:
     # phase crossovers: Im L = 0 with Re L < 0, plus the real end points
     ks = []
     for j in crossings(Lf.imag):
-        fc = brentq(lambda x: L1(x).imag, f[j], f[j + 1], xtol=1e-12 * fs)
+        fc = root(lambda x: L1(x).imag, Lf.imag, j)
         val = L1(fc)
         if val.real < 0:
             ks.append(-1.0 / val.real)
@@ -164,7 +172,7 @@ def _siso_margins(mats, loop: Loop, n_grid: int, response=Response) -> Margins:
     mag = np.abs(Lf) - 1.0
     pm, fcross, dm = np.inf, np.nan, np.inf
     for j in crossings(mag):
-        fc = brentq(lambda x: abs(L1(x)) - 1.0, f[j], f[j + 1], xtol=1e-12 * fs)
+        fc = root(lambda x: abs(L1(x)) - 1.0, mag, j)
         lag = (np.angle(L1(fc)) + np.pi) % (2 * np.pi)
         if min(lag, 2 * np.pi - lag) < np.radians(pm):
             pm, fcross = float(np.degrees(min(lag, 2 * np.pi - lag))), float(fc)
