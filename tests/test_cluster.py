@@ -153,9 +153,12 @@ def test_study_point_functions_give_the_serial_numbers_on_an_external_cluster(cl
             theirs = theirs.result()
             # design times (lqg_parameters' tip_s, tilt_s) are the one thing that may differ
             timed = [c for c in ours.columns if c.endswith("_s")]
-            # exact: the same code and libraries on the same machine, one BLAS thread each
+            # the same code and libraries, one BLAS thread each: equal to rounding (numpy's
+            # vectorised reductions may round the last bit differently with the arrays'
+            # memory alignment, which differs between processes); integers exactly
             pd.testing.assert_frame_equal(theirs.drop(columns=timed), ours.drop(columns=timed),
-                                          check_exact=True, obj=func.__qualname__)
+                                          check_exact=False, rtol=1e-12, atol=0,
+                                          obj=func.__qualname__)
     # the numbers are the studies' (not, say, all NaN): a fainter star, a larger residual
     assert serial[0]["ho_rms_nm"].is_monotonic_increasing
     assert (serial[1]["tt_rms_mas"] > 0).all() and serial[4]["tip_order"].isin([4, 8]).all()
