@@ -133,7 +133,9 @@ RETUNE_LINE_CONTRAST = 10.0
 #: the options of :func:`design` a Supervisor may pass on (``design_options``)
 _DESIGN_OPTIONS = ("orders", "fudges", "method", "refine", "holdout", "fine", "og_range")
 #: the errors of a data fault inside an update: recorded, never raised
-_FAULTS = (LqgDesignError, np.linalg.LinAlgError, ArithmeticError)
+#: (ValueError: the toolbox's LqgDesignError, and a numerical library's refusal deep inside a
+#: design, e.g. a root finder's bracket, which must not stop the loop either)
+_FAULTS = (ValueError, np.linalg.LinAlgError, ArithmeticError)
 
 TRIGGERS = ("first", "scheduled", "drift")
 
