@@ -26,7 +26,7 @@ worst block beginning 10 s or more after an event (:func:`lqgdesign.analysis.aft
 and the mean over those settled blocks alone (mean residual over mean bound), the updates
 made and accepted, and each update's CPU time (one BLAS thread; the largest after the first,
 whose full search is the longest). Two optima are printed: the supervised point of the
-smallest night ratio (the issue's figure), and that of the smallest settled ratio, since the
+smallest night ratio (the benchmark's figure), and that of the smallest settled ratio, since the
 night's mean is dominated by the block in which a line appears, whose ratio depends on when
 the line comes relative to the updates as much as on the interval.
 

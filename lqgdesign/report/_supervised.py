@@ -10,7 +10,7 @@ the conditions frozen at ``t``. The figures computed here, per mode ``i``:
   B_i(k / fs)``: the curve over time;
 * on blocks of ``block`` s (10 s) from ``start`` (30 s), the block ratio
   ``rho_j = mean r^2 / mean B`` (:func:`lqgdesign.analysis.block_ratios`), and from them
-  the target figures of issue 17:
+  the target figures of a supervised night (docs/supervision.md):
 
   - the median of ``rho_j`` over the blocks;
   - the worst ``rho_j`` among the blocks that begin ``lag`` s (10 s) or more after the
@@ -49,13 +49,13 @@ from ._numbers import number_text, ratio_text, rms_text
 __all__ = ["SupervisedSummary", "supervised_figure", "supervised_report", "supervised_summary"]
 
 #: seconds of the report's short blocks (the residual curve over time), its 10 s blocks,
-#: the start of the first block and the settling time after an event (issue 17's targets)
+#: the start of the first block and the settling time after an event (the supervisor's targets)
 SUPERVISED_SHORT_BLOCK = 1.0
 SUPERVISED_BLOCK = 10.0
 SUPERVISED_START = 30.0
 SUPERVISED_LAG = 10.0
 #: the report warns when a mode's median block ratio exceeds the first, or a block that
-#: begins ``lag`` or more after an event the second (issue 17's targets on a default night)
+#: begins ``lag`` or more after an event the second (the supervisor's targets on a default night)
 SUPERVISED_MEDIAN_WARNING = 1.1
 SUPERVISED_SETTLED_WARNING = 1.3
 #: grid step of the frozen-time bound computed when only a night is given (s)
