@@ -51,8 +51,8 @@ __all__ = ["AXES", "FIRST_LOOP_GAIN", "NIGHT_BLOCK", "NIGHT_INTERVAL", "NIGHT_LA
 FIRST_LOOP_GAIN = 0.3
 AXES = ("tip", "tilt")
 #: the night's supervisor (s): a 10 s window and 1 s latency as in the supervisor's
-#: benchmark; an interval of 20 s, not its 5 s, to keep the main job well under 30 s on two cores (the
-#: drift trigger makes the early update when the line appears). Measured on the default
+#: benchmark; an interval of 20 s, not its 5 s, to keep the main job well under 30 s on two
+#: cores (the drift trigger makes the early update when the line appears). Measured on the default
 #: night, seeds 1 and 2: the settled blocks end at 1.09 to 1.17 times the bound at 20 s,
 #: 1.06 to 1.13 at 5 s, for 11 s of CPU instead of 16 s (seed 2);
 #: ``studies/recompute_interval.py`` sweeps the interval
