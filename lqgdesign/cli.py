@@ -37,8 +37,6 @@ import argparse
 import contextlib
 import dataclasses
 import importlib.util
-import io
-import json
 import multiprocessing
 import os
 import shlex
@@ -51,18 +49,16 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
-from astropy.io import fits
 from matplotlib.backend_bases import FigureCanvasBase
 from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from . import analysis, controllers, demo, identify, report, scenarios, tune
-from ._files import array_digest, atomic_write, file_sha256
+from ._files import file_sha256
 from ._simulate import simulate, simulate_split
 from ._version import VERSION
 from .actuator import Actuator
 from .analysis._og import OG_LIMITS
-from .controllers import _files as _controller_files
 from .controllers._base import as_statespace
 from .disturbances._wfs_noise import MAGNITUDE_RANGE
 from .errors import LqgDesignError, LqgDesignWarning, UnstableError
@@ -609,9 +605,9 @@ def _redesign(args) -> int:
         state = controllers.transfer_state(upd.controller, tel, rtc=True)
         cards = _redesign_cards(args, upd, og_range, tel)
         noise_source = "given" if given is not None else "estimated"
-        out.stage(args.output, lambda p: _save_with_state(
-            upd.controller, p, state, cards, design=upd.design, telemetry=args.telemetry,
-            noise_source=noise_source))
+        out.stage(args.output, lambda p: controllers.save(
+            upd.controller, p, design=upd.design, telemetry=args.telemetry,
+            noise_source=noise_source, state=state, cards=cards))
         if args.report:
             page = report.controller_report(
                 upd.controller, loop=sup.loop, telemetry=tel, design=upd.design,
@@ -779,32 +775,6 @@ def _redesign_cards(args, upd, og_range, tel) -> dict:
     if og_range is not None:
         cards["GUARDLO"], cards["GUARDHI"] = float(og_range[0]), float(og_range[1])
     return cards
-
-
-def _save_with_state(ctrl, path, state, cards, **save_options) -> None:
-    """``controllers.save`` plus provenance cards and the initial RTC state ``S0``.
-
-    The state is an extra HDU ``S0`` of a FITS file (an extra array ``S0`` of an NPZ one,
-    covered by its ``SHA256``): ``controllers.load`` reads such a file and ignores it.
-    """
-    controllers.save(ctrl, path, **save_options)
-    cf = controllers.load(path)
-    header = dict(cf.header) | cards
-    s0 = np.asarray(state, dtype=np.float64).reshape(-1)
-    if Path(path).suffix.lower() == ".fits":
-        buf = io.BytesIO()
-        _controller_files._write_fits(header, cf.rtc, buf)
-        buf.seek(0)
-        with fits.open(buf) as hdul:
-            hdus = [h.copy() for h in hdul]
-        hdus.append(fits.ImageHDU(s0, name="S0"))
-        atomic_write(path, lambda f: fits.HDUList(hdus).writeto(f, checksum=True))
-    else:
-        arrays = {**dict(zip(("A1", "B1", "C1"), cf.rtc, strict=True)), "S0": s0}
-        header["SHA256"] = array_digest(_controller_files._hashed(header, arrays))
-        atomic_write(path, lambda f: np.savez(f, header=np.array(json.dumps(header)),
-                                              **arrays))
-    controllers.load(path)                  # the file reads back, integrity checked
 
 
 def _one_line(text) -> str:

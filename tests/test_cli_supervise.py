@@ -249,16 +249,18 @@ def test_the_state_is_covered_by_the_file_checks(files, tmp_path):
     # a file whose S0 was changed is refused by controllers.load like any damaged file
     from astropy.io import fits
 
-    from lqgdesign import cli
-
-    _, _, _, new = files
+    _, tel, _, new = files
     cf = load(new)
     with np.load(new) as z:
         s0 = z["S0"]
         arrays = {k: z[k] for k in z.files}
+    assert cf.header["STATE"] is True and np.array_equal(cf.state, s0)
+    # the same controller in FITS (the RTC form of the file's controller has NMODES more
+    # states than the file's: its own state, from the same dump)
+    s1 = lq.controllers.transfer_state(cf.controller, lq.Telemetry.load(tel), rtc=True)
     path = tmp_path / "c.fits"
-    cli._save_with_state(cf.controller, path, s0, {"GUARD": "test"}, delay=2)
-    assert np.array_equal(fits.getdata(path, "S0"), s0) and load(path).header["GUARD"] == "test"
+    lq.controllers.save(cf.controller, path, delay=2, state=s1, cards={"GUARD": "test"})
+    assert np.array_equal(fits.getdata(path, "S0"), s1) and load(path).header["GUARD"] == "test"
     with fits.open(path) as hdul:
         hdul["S0"].data[0] += 1.0
         hdul.writeto(tmp_path / "changed.fits", output_verify="ignore")

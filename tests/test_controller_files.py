@@ -248,3 +248,174 @@ def test_interrupted_save_leaves_no_file(tmp_path, design, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         save(design.controller, tmp_path / "ctrl.fits", design=design)
     assert os.listdir(tmp_path) == []
+
+
+# -- the initial state S0 and the caller's provenance cards -------------------------------
+
+CARDS = {"PREVSHA": "ab" * 32, "GUARD": "accepted: held-out score new 1.5 vs running 3 " * 3
+         + "(it's quoted)", "MARGIN": 0.02, "S0FRAME": 1250, "SCORE1": 1.25, "SWAP": True,
+         "GUARD-LO": -7}
+
+
+def _bumpless_state(design):
+    """The design's RTC state after 2 s of its own loop (transfer_state, rtc=True)."""
+    model = lq.DisturbanceModel.vibration(30.0, 0.01, 5.0, fs=FS)
+    run = lq.simulate(design.controller, model.simulate(1000, seed=3), LOOP, 1.0, seed=4)
+    tel = lq.Telemetry.from_simulation(run, LOOP)
+    return lq.controllers.transfer_state(design.controller, tel, rtc=True)
+
+
+@pytest.mark.parametrize("suffix", SUFFIXES)
+def test_state_and_cards_round_trip(tmp_path, design, suffix):
+    state = _bumpless_state(design)
+    n = to_rtc_form(design.controller)[0].shape[0]
+    assert state.shape == (n,) and np.all(state != 0)
+    path = tmp_path / f"ctrl{suffix}"
+    save(design.controller, path, design=design, state=state, cards=CARDS)
+    back = load(path)
+    assert back.state.tobytes() == state.tobytes()            # bit for bit, float64
+    with pytest.raises(ValueError):
+        back.state[0] = 0.0                                     # read-only, as the matrices
+    h = back.header
+    assert h["STATE"] is True and h["ORDER1"] == design.order
+    assert {k: h[k] for k in CARDS} == CARDS                    # every value exact here
+    # read back without the toolbox: astropy's own HDU, its checksums verified; numpy's
+    # array, under the SHA256 that the documented rule gives
+    if suffix == ".fits":
+        with fits.open(path, checksum=True) as hdul:
+            assert [x.name for x in hdul] == ["PRIMARY", "A1", "B1", "C1", "S0"]
+            assert "CHECKSUM" in hdul["S0"].header and "DATASUM" in hdul["S0"].header
+            assert hdul["S0"].header["BITPIX"] == -64
+            np.testing.assert_array_equal(hdul["S0"].data, state)
+            assert hdul[0].header["STATE"] is True and hdul[0].header["S0FRAME"] == 1250
+    else:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+        assert sorted(arrays) == ["A1", "B1", "C1", "S0", "header"]
+        np.testing.assert_array_equal(arrays["S0"], state)
+        header = json.loads(str(arrays["header"]))
+        stored = header.pop("SHA256")
+        canonical = np.array(json.dumps(header, sort_keys=True))
+        assert stored == array_digest({**arrays, "header": canonical})
+
+
+@pytest.mark.parametrize("suffix", SUFFIXES)
+def test_file_without_state_keeps_the_old_layout(tmp_path, design, suffix):
+    path = tmp_path / f"ctrl{suffix}"
+    save(design.controller, path, design=design)
+    back = load(path)
+    assert back.state is None and "STATE" not in back.header
+    if suffix == ".fits":
+        with fits.open(path) as hdul:
+            assert [x.name for x in hdul] == ["PRIMARY", "A1", "B1", "C1"]
+    else:
+        with np.load(path) as z:
+            assert sorted(z.files) == ["A1", "B1", "C1", "header"]
+    # an empty state of a static controller (no RTC state but its command)
+    static = control.ss([], [], [], [[0.5]], 1.0 / FS)
+    n = to_rtc_form(static)[0].shape[0]
+    save(static, path, delay=2, state=np.arange(n, dtype=float))
+    np.testing.assert_array_equal(load(path).state, np.arange(n))
+
+
+@pytest.mark.parametrize("state, match", [
+    (np.zeros(3), r"4 state\(s\).*got shape \(3,\)"),
+    (np.zeros((4, 1)), r"got shape \(4, 1\)"),
+    (np.zeros(5), r"got shape \(5,\)"),
+    ([0.0, np.nan, 0.0, 0.0], "finite"),
+    ([0.0, np.inf, 0.0, 0.0], "finite"),
+    ("abcd", "real vector"),
+    ([1j, 0, 0, 0], "real vector"),
+])
+def test_bad_state_refused(tmp_path, state, match):
+    ctrl = lq.integrator([0.4, 0.3], fs=FS)          # RTC form: 2 + 2 states
+    assert to_rtc_form(ctrl)[0].shape[0] == 4
+    with pytest.raises(LqgDesignError, match=match):
+        save(ctrl, tmp_path / "c.fits", delay=2, state=state)
+    assert os.listdir(tmp_path) == []
+
+
+@pytest.mark.parametrize("cards, match", [
+    ([("GUARD", "x")], "cards must be a mapping"),
+    ({"guard": "x"}, "standard FITS keyword"),
+    ({"TOOLONGKEY": 1}, "standard FITS keyword"),
+    ({"A B": 1}, "standard FITS keyword"),
+    ({1: 1}, "standard FITS keyword"),
+    ({"NSTATES": 3}, "controller file's own cards"),
+    ({"STATE": False}, "controller file's own cards"),
+    ({"TELSHA": "ab"}, "controller file's own cards"),
+    ({"ORDER9": 4}, "controller file's own cards"),
+    ({"FUDGE": 1.0}, "controller file's own cards"),
+    ({"SHA256": "ab"}, "controller file's own cards"),
+    ({"NAXIS2": 3}, "FITS standard reserves"),
+    ({"EXTNAME": "S0"}, "FITS standard reserves"),
+    ({"CHECKSUM": "x"}, "FITS standard reserves"),
+    ({"COMMENT": "x"}, "FITS standard reserves"),
+    ({"GUARD": None}, "str, int, float or bool"),
+    ({"GUARD": [1.0]}, "str, int, float or bool"),
+    ({"GUARD": "two\nlines"}, "one line of printable ASCII"),
+    ({"GUARD": "caf\u00e9"}, "one line of printable ASCII"),
+    ({"GUARD": "trailing "}, "cannot be stored exactly"),
+    ({"GUARD": "&" * 90}, "cannot be stored exactly"),
+    ({"MARGIN": float("nan")}, "finite"),
+    ({"S0FRAME": 2**64}, "64-bit"),
+])
+def test_bad_cards_refused(tmp_path, cards, match):
+    with pytest.raises(LqgDesignError, match=match):
+        save(lq.integrator(0.4, fs=FS), tmp_path / "c.npz", delay=2, cards=cards)
+    assert os.listdir(tmp_path) == []
+
+
+def test_numpy_card_values_stored_as_plain_ones(tmp_path):
+    path = tmp_path / "c.npz"
+    save(lq.integrator(0.4, fs=FS), path, delay=2,
+         cards={"N": np.int64(3), "X": np.float32(0.5), "OK": np.bool_(True)})
+    h = load(path).header
+    assert (h["N"], h["X"], h["OK"]) == (3, 0.5, True)
+    assert type(h["N"]) is int and type(h["OK"]) is bool
+
+
+def test_inconsistent_state_in_a_fits_file_refused(tmp_path, design):
+    path = tmp_path / "ctrl.fits"
+    state = np.arange(to_rtc_form(design.controller)[0].shape[0], dtype=float)
+    save(design.controller, path, design=design, state=state)
+    good = path.read_bytes()
+    for change, match in (
+            (lambda h: h.pop(4), "no S0 HDU"),
+            (lambda h: h.__setitem__(4, fits.ImageHDU(state[:-1], name="S0")), "NSTATES"),
+            (lambda h: h[4].data.__setitem__(0, np.nan), "NaN"),
+            (lambda h: h[0].header.__setitem__("STATE", 1), "STATE must be a boolean")):
+        path.write_bytes(good)
+        _rewrite_fits(path, change)
+        with pytest.raises(DataFileError, match=match):
+            load(path)
+    # a changed S0 fails its checksum; without STATE the HDU is not read (state None)
+    path.write_bytes(good)
+    with fits.open(path) as hdul:
+        hdul["S0"].data[0] += 1.0
+        hdul.writeto(tmp_path / "changed.fits", output_verify="ignore")
+    with pytest.raises(DataFileError, match="DATASUM|CHECKSUM"):
+        load(tmp_path / "changed.fits")
+    path.write_bytes(good)
+    _rewrite_fits(path, lambda h: h[0].header.remove("STATE"))
+    assert load(path).state is None
+
+
+def test_inconsistent_state_in_an_npz_file_refused(tmp_path, design):
+    path = tmp_path / "ctrl.npz"
+    state = np.arange(to_rtc_form(design.controller)[0].shape[0], dtype=float)
+    save(design.controller, path, design=design, state=state)
+    with np.load(path, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    _rewrite_npz(path, {k: x for k, x in arrays.items() if k != "S0"})
+    with pytest.raises(DataFileError, match="lacks S0"):
+        load(path)
+    for value, match in ((state[:-1], "NSTATES"), (np.array(["a"] * state.size), "real"),
+                         (np.full(state.size, np.inf), "NaN or infinite")):
+        _rewrite_npz(path, arrays | {"S0": value})
+        with pytest.raises(DataFileError, match=match):
+            load(path)
+    # a changed S0 under the old SHA256 is refused
+    np.savez(path, **(arrays | {"S0": state + 1.0}))
+    with pytest.raises(DataFileError, match="SHA-256|SHA256"):
+        load(path)
