@@ -19,6 +19,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
+from matplotlib.figure import Figure
 
 import lqgdesign as lq
 
@@ -64,7 +65,10 @@ def run(tmp_path_factory):
                 warnings.simplefilter("always")
                 for cell in cells:
                     exec(compile(cell, str(DOCS / f"{page}.md"), "exec"), ns)
-            figures = len(plt.get_fignums())
+            # pyplot's figures, and the report's (a Figure built without pyplot, shown by
+            # the notebook as a cell's value)
+            figures = len(plt.get_fignums()) + sum(
+                isinstance(x, Figure) and x.canvas.manager is None for x in ns.values())
         finally:
             os.chdir(here)
             plt.show = show
@@ -168,3 +172,22 @@ def test_readme_script_runs(capsys):
     # model reaches the bound (relative 1e-9, as tests/test_lqg.py checks in general)
     var, bound = (float(x) for x in re.findall(r"\[([\d.e+-]+)\]", printed))
     assert abs(var / bound - 1) < 1e-9
+
+
+def test_supervised_night(run):
+    out = run("tutorials/supervised_night")
+    ns = out.ns
+    assert out.figures == 1 and "drift" in out.printed
+    night, sup_run, fixed = ns["night"], ns["run"], ns["fixed"]
+    ratios = {name: lq.analysis.block_ratios(r.residual, ns["bound"], fs=night.fs, start=10.0)
+              for name, r in (("supervised", sup_run), ("integrator", fixed))}
+    sup, integ = ratios["supervised"].ratio, ratios["integrator"].ratio
+    # what the prose says: near the bound except in the first block (the integrator's first
+    # second) and the block the line appears in (30 s); the integrator far off everywhere
+    starts = ratios["supervised"].starts
+    quiet = (starts >= 20.0) & (starts != 30.0)
+    assert np.all(sup[quiet] < 1.3) and np.all(integ > 20)
+    # the drift statistic asks for the early update within a second of the line's onset
+    updates = sup_run.updates
+    drift = updates["time"][updates["trigger"] == "drift"]
+    assert drift.size and 30.0 < drift.min() <= 31.0

@@ -102,7 +102,7 @@ class BlockRatios:
 
 
 def frozen_bound(night, *, step=1.0) -> FrozenBound:
-    """The frozen-time bound of a night on the grid ``0, step, 2 step, ... <= duration``.
+    """The frozen-time bound of a night, on a time grid of ``step`` seconds up to its end.
 
     At each grid time ``t``, ``og_bound(model_t, night.loop, night.noise_var, [og_t])``
     with ``(model_t, og_t) = night.frozen(t)`` (module docstring).
