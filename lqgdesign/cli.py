@@ -591,11 +591,10 @@ def _redesign(args) -> int:
                    | ({"og_range": og_range} if og_range else {}))
         # one update of a Supervisor whose window is the whole dump: the same guard, scores
         # and transfer state as on line
+        # and the warm start from the header's designs
         sup = tune.Supervisor(interval=tel.n_steps / tel.fs, window=tel.n_steps / tel.fs,
                               og_range=og_range, noise_var=given, margin=args.margin,
-                              drift=False, design_options=options)
-        if any(p is not None for p in previous):
-            sup.designs = tuple(previous)       # the warm start: the header's designs
+                              drift=False, design_options=options, previous=previous)
         upd = sup.update(tel, cf.controller)
         if not upd.accepted:
             print(_one_line(f"kept {args.previous}: {upd.reason}; {args.output} not written "
@@ -770,8 +769,12 @@ def _redesign_cards(args, upd, og_range, tel) -> dict:
     """The provenance of a redesigned controller: the previous controller, the guard."""
     cards = {"PREVSHA": file_sha256(args.previous), "GUARD": _one_line(upd.reason),
              "MARGIN": float(args.margin), "S0FRAME": int(tel.n_steps)}
-    # the held-out replay score of each mode (10 digits: any value fits a FITS card exactly)
-    cards |= {f"SCORE{i + 1}": float(f"{x:.10g}") for i, x in enumerate(upd.predicted)}
+    # the new controller's held-out replay score of each mode, and the two sums the guard
+    # compared (10 digits: any value fits a FITS card exactly); a running controller
+    # unstable on the dump scores inf, which no card holds: GUARD says so
+    scores = {f"SCORE{i + 1}": x for i, x in enumerate(upd.predicted)}
+    scores |= dict(zip(("SCORENEW", "SCORERUN"), upd.scores, strict=True))
+    cards |= {k: float(f"{x:.10g}") for k, x in scores.items() if np.isfinite(x)}
     if og_range is not None:
         cards["GUARDLO"], cards["GUARDHI"] = float(og_range[0]), float(og_range[1])
     return cards

@@ -90,6 +90,11 @@ def test_redesign_writes_the_new_controller_with_its_state(files, capsys):
                                  sc.loop, sc.noise_var)
     assert np.all(exact < 0.05 * integ)
     assert 0 < h["SCORE1"] + h["SCORE2"] < 0.05 * np.sum(integ)
+    # the guard's two sums (Update.scores): the new one's is its modes' scores, and it beat
+    # the running integrator's by the margin; both as GUARD states them (4 digits)
+    assert h["SCORENEW"] == pytest.approx(h["SCORE1"] + h["SCORE2"], rel=1e-9)
+    assert h["SCORENEW"] < (1 - 0.02) * h["SCORERUN"]
+    assert f"new {h['SCORENEW']:.4g} vs running {h['SCORERUN']:.4g}" in h["GUARD"]
 
 
 def test_redesign_keeps_the_running_controller_and_writes_nothing(files, capsys):

@@ -80,6 +80,62 @@ def test_the_next_update_is_warm_started_from_the_running_designs(micado):
     assert 0.7 < np.sum(up.predicted) / np.sum(first.predicted) < 1.4
 
 
+def test_previous_warm_starts_the_first_update(micado):
+    sc, run, _, first = micado
+    tel = _telemetry(run, sc.loop)
+    d0, d1 = first.design.designs
+    # the running controller's designs, one as a Design and one as a controller file's
+    # header gives it (previous_from_header): the first update searches their
+    # neighbourhoods only, as design(previous=) does
+    header = {"KIND2": "LQG", "ORDER2": d1.order, "HORIZ2": d1.horizon, "FUDGE2": d1.fudge}
+    previous = [d0, lq.tune.previous_from_header(header, 1)]
+    sup = Supervisor(interval=5.0, window=6.0, design_options=SMALL, previous=previous)
+    assert sup.designs is None
+    up = sup.update(tel, first.controller)
+    assert up.trigger == "first" and up.design is not None, up.reason
+    for des, prev in zip(up.design.designs, (d0, d1), strict=True):
+        assert set(des.candidates["stage"]) == {"warm"}
+        span = 1.25 ** 3 * 1.1           # the neighbours, continued twice at most
+        assert all(prev.order / span <= o <= prev.order * span
+                   for o in des.candidates["order"]), (prev.order, des.candidates["order"])
+    # None for a mode: its full search (the coarse stage), the other warm
+    sup = Supervisor(interval=5.0, window=6.0, design_options=SMALL,
+                     previous=(None, previous[1]))
+    up = sup.update(tel, first.controller)
+    stages = [set(d.candidates["stage"]) for d in up.design.designs]
+    assert "warm" not in stages[0] and stages[1] == {"warm"}, stages
+    # without previous the first update is a full search in every mode
+    assert all("warm" not in set(d.candidates["stage"]) for d in first.design.designs)
+
+
+@pytest.mark.parametrize("previous, match", [
+    ({"order": 4, "horizon": 0, "fudge": 1.0}, "sequence of one entry per mode"),
+    ("abc", "sequence of one entry per mode"),
+    (3, "sequence of one entry per mode"),
+    ([1.0, None], r"previous\[0\]: previous must be None, a Design or a mapping"),
+    ([None, {"order": 4}], r"previous\[1\]: .*missing \['fudge'\]"),
+    ([{"order": 0, "fudge": 1.0}], r"previous\[0\]: previous order must be"),
+    ([{"order": 4, "fudge": -1.0}], r"previous\[0\]: previous fudge must be finite and > 0"),
+    ([{"order": 4, "fudge": 1.0, "gain": 1}], r"unknown \['gain'\]"),
+])
+def test_bad_previous_refused(previous, match):
+    with pytest.raises(LqgDesignError, match=match):
+        Supervisor(interval=5.0, window=6.0, previous=previous)
+
+
+def test_previous_of_another_method_or_number_of_modes_refused(micado):
+    sc, run, _, first = micado
+    designs = list(first.design.designs)
+    with pytest.raises(LqgDesignError, match=r"previous\[0\]: .*method='ar'"):
+        Supervisor(interval=5.0, window=6.0, previous=designs,
+                   design_options={"method": "ar"})
+    # checked against the first window's modes: a programming error, raised
+    sup = Supervisor(interval=5.0, window=6.0, previous=designs[:1])
+    with pytest.raises(LqgDesignError, match="one entry .* per mode: 2 at the first window, "
+                                             "got 1"):
+        sup.update(_telemetry(run, sc.loop), _integrator())
+
+
 def test_og_range_guard(micado):
     sc, run, _, _ = micado
     tel = _telemetry(run, sc.loop)
@@ -114,9 +170,22 @@ def test_guard_refuses_a_worse_design_and_keeps_the_running_optimal_lqg():
     up = sup.update(_telemetry(run, loop), best)
     assert not up.accepted and up.controller is None and up.state is None
     assert up.reason.startswith("refused: held-out score") and "(1 - 0.02)" in up.reason
-    new, running = (float(x) for x in
-                    up.reason.split("new ")[1].split(" (accept")[0].split(" vs running "))
+    new, running = up.scores
     assert new >= 0.98 * running
+    # the scores are the replay of each controller on the window's POL (mean removed, no
+    # glitch in it), averaged over the held-out 30 % after warming up on the rest, summed
+    # over the modes: recomputed here from the telemetry; the same arithmetic in another
+    # order, so equal to rounding
+    tel = _telemetry(run, loop)
+    pol = tel.pol() - tel.pol().mean(axis=0)
+    start = pol.shape[0] - round(lq.tune.DESIGN_HOLDOUT * pol.shape[0])
+    want = [np.sum(lq.analysis.replay_variance(c, pol, loop, nv, start=start))
+            for c in (up.design.controller, best)]
+    np.testing.assert_allclose(up.scores, want, rtol=1e-10)
+    # and the numbers of the reason, to its 4 digits
+    assert f"new {new:.4g} vs running {running:.4g}" in up.reason
+    with pytest.raises(ValueError):
+        up.scores[0] = 0.0               # read-only
     # the new design was made and recorded even though refused
     assert up.order[0] in (4, 8) and up.fudge[0] == 1e4 and isinstance(up.design, lq.Design)
     # predicted: the running LQG's held-out replay, against its exact variance (1.8 s of a
@@ -229,6 +298,7 @@ def test_lost_frames_skip_the_window(micado):
     assert not up.accepted and up.controller is None and up.design is None
     assert "6 lost frame(s)" in up.reason and "frame 1234" in up.reason
     assert "running controller kept" in up.reason
+    assert np.all(np.isnan(up.scores))       # nothing replayed
     with pytest.raises(LqgDesignError, match="valid"):
         sup.update(tel, first.controller, valid=valid[:-1])
     with pytest.raises(LqgDesignError, match="valid"):
@@ -250,6 +320,8 @@ def test_failing_design_recorded_and_running_kept(micado):
     # residuals of 1000 mas^2) and the mean the design removes (which an integrator rejects)
     recorded = np.mean(run.residual[2100:2999] ** 2, axis=0)
     np.testing.assert_allclose(up.predicted, recorded, rtol=0.02)
+    # no new controller: its score unknown, the running one's the sum of its replays
+    assert np.isnan(up.scores[0]) and up.scores[1] == np.sum(up.predicted)
     # a step in the measurements: design() refuses it; recorded, not raised
     y = run.measurement.copy()
     y[2000:, 1] += 1e4

@@ -17,7 +17,8 @@ due). An update
    not used);
 3. reconstructs the POL ``p_k = y_k / og_est + u_{k-delay}`` and designs each mode on its
    own (:func:`design`, warm-started with ``previous=`` from that mode's design in the
-   running controller, once there is one), so that the controller stays decoupled;
+   running controller: the last accepted update's, or before one the supervisor's
+   ``previous``), so that the controller stays decoupled;
 4. assembles the block-diagonal controller and scales its input by ``1 / og_est``: the
    design works in the POL's og-corrected units, where the measurement is
    ``y' = y / og_est = (og / og_est) (d - u) + w / og_est``, so the controller of the real
@@ -27,7 +28,8 @@ due). An update
 5. guards: both controllers are replayed on the same window's POL
    (:func:`lqgdesign.analysis.replay_variance`, the running one with its input scaled by
    ``og_est`` into the POL's units) and scored on the design's held-out part; the new one
-   is accepted only if ``sum(new) < (1 - margin) sum(running)`` and, with ``og_range``,
+   is accepted only if ``sum(new) < (1 - margin) sum(running)`` (the two sums are
+   :attr:`Update.scores`) and, with ``og_range``,
    only if every mode's loop is stable for ``og / og_est`` over ``og_range``
    (:func:`lqgdesign.analysis.margins`);
 6. gives the new controller's initial state for a bumpless swap
@@ -77,7 +79,7 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import control
@@ -96,7 +98,16 @@ from ..loop import Loop
 from ..models import DisturbanceModel
 from ..probes import SineProbe, probe_frames
 from ..telemetry import Telemetry
-from ._design import DESIGN_HOLDOUT, DESIGN_MIN_STEPS, Design, _input, _noise_var, design
+from ._design import (
+    DESIGN_HOLDOUT,
+    DESIGN_METHODS,
+    DESIGN_MIN_STEPS,
+    Design,
+    _input,
+    _noise_var,
+    _previous,
+    design,
+)
 from ._hybrid import HYBRID_LEAK, HybridDesign
 from ._probe import design_probe
 from ._robust import check_og_range
@@ -181,6 +192,13 @@ class Update:
         Predicted residual variance of the controller that runs after this update (the new
         one if accepted, else the running one): its held-out replay score on the window;
         NaN when unknown (a skipped window).
+    scores : (2,) array
+        The two sums the guard compared, ``(new, running)``: the held-out replay scores of
+        the new and of the running controller on the window, summed over the modes (the
+        numbers of ``reason``; for a drift re-tune, over the frames since the change);
+        NaN where unknown (no new controller was made: a skipped window, a failed design;
+        both for a skipped window), inf for a controller whose loop is unstable on the
+        window.
     """
 
     controller: control.StateSpace | None
@@ -194,6 +212,7 @@ class Update:
     order: np.ndarray
     fudge: np.ndarray
     predicted: np.ndarray
+    scores: np.ndarray
 
 
 class Supervisor:
@@ -238,6 +257,15 @@ class Supervisor:
     design_options : mapping, optional
         Options passed to every :func:`design` (keys among ``orders``, ``fudges``,
         ``method``, ``refine``, ``holdout``, ``fine``, ``og_range``), e.g. a small search.
+    previous : sequence, optional
+        The designs of the controller running before the first update, one entry per mode:
+        a one-mode :class:`Design` (of the method :func:`design` is asked for), a mapping
+        ``{"order", "horizon", "fudge"}`` (as :func:`previous_from_header` reads from a
+        controller file's header) or None (a mode without one: full search). The updates
+        warm-start from them (:func:`design` with ``previous=``) until one is accepted, and
+        from that update's designs after it; a drift re-tune starts from a :class:`Design`
+        entry's model. The number of entries must be the number of modes of the first
+        window.
 
     Attributes
     ----------
@@ -250,7 +278,8 @@ class Supervisor:
     og_est : (n_modes,) array or None
         The current optical-gain estimate (None before the first window).
     designs : tuple of Design or None
-        The designs of the running controller's modes (those of the last accepted update).
+        The designs of the running controller's modes (those of the last accepted update;
+        None before one, whatever ``previous`` is).
     n_updates : int
         Calls of :meth:`update` so far.
 
@@ -277,7 +306,8 @@ class Supervisor:
 
     def __init__(self, *, interval, window, latency=0.0, og_range=None, probe=None,
                  noise_var=None, margin=0.02, drift=True, drift_rate=DRIFT_RATE,
-                 drift_span=DRIFT_SPAN, drift_wait=DRIFT_WAIT, design_options=None):
+                 drift_span=DRIFT_SPAN, drift_wait=DRIFT_WAIT, design_options=None,
+                 previous=None):
         self.interval = v.positive("interval", interval)
         self.window = v.positive("window", window)
         self.latency = v.positive("latency", latency, allow_zero=True)
@@ -311,6 +341,8 @@ class Supervisor:
         if unknown:
             raise LqgDesignError(f"design_options may hold {_DESIGN_OPTIONS}, got {unknown}")
         self._options = dict(design_options)
+        # design()'s default method when design_options names none
+        self._warm = _check_previous(previous, self._options.get("method", DESIGN_METHODS[0]))
         self.loop = None
         self.og_est = None
         self.designs = None
@@ -356,7 +388,8 @@ class Supervisor:
             Programming errors: ``telemetry`` not a Telemetry, ``controller`` not a
             controller of the loop's rate and modes, ``valid`` not a boolean mask of the
             telemetry's shape, a ``noise_var`` for another number of modes or a ``window``
-            shorter than the design minimum at the first window's rate.
+            shorter than the design minimum at the first window's rate, a ``previous`` for
+            another number of modes than the first window's.
         """
         if not isinstance(telemetry, Telemetry):
             raise LqgDesignError(
@@ -438,6 +471,10 @@ class Supervisor:
                 f"got {self.window:g} s")
         if self._noise_var is not None:
             self._noise_var = v.per_mode("noise_var", self._noise_var, m)
+        if self._warm is not None and len(self._warm) != m:
+            raise LqgDesignError(
+                f"previous must hold one entry (a Design, a mapping or None) per mode: "
+                f"{m} at the first window, got {len(self._warm)}")
         self.loop, self._m, self._n_window = Loop(fs, delay), m, n_window
         self._n_wait = max(int(round(self.drift_wait * fs)), DESIGN_MIN_STEPS + delay)
         self.og_est = np.ones(m)
@@ -483,7 +520,8 @@ class Supervisor:
                 self._predict(running, data)
                 return self._update(None, False, trigger,
                                     f"design of mode {i} failed ({_one_line(exc)}); running "
-                                    "controller kept" + _notes(notes), None, og, s_run)
+                                    "controller kept" + _notes(notes), None, og, s_run,
+                                    scores=(np.nan, np.sum(s_run)))
         elapsed = time.perf_counter() - t0
         block = hybrid([d.controller for d in designs])
         s_new = _score(block, data, loop1, nv, n_train)
@@ -510,15 +548,16 @@ class Supervisor:
             np.asarray(nv), s_new, None, loop1, elapsed, outliers)
         if not ok:
             self._predict(running, data)
-            return self._update(None, False, trigger, why + _notes(notes), des, og, s_run)
+            return self._update(None, False, trigger, why + _notes(notes), des, og, s_run,
+                                scores=(new_sum, run_sum))
         new = _scaled(controller_matrices(block), 1.0 / og, loop1.fs)
         state = self._state(new, window, _scaled(mats, np.ones(m), loop1.fs), notes)
-        self.designs = tuple(designs)
+        self.designs = self._warm = tuple(designs)
         self._predict(block, data, accepted=True)
         if self._auto_probe and self.probe is None:
             self._choose_probe(block, designs, nv, notes)
         return self._update(new, True, trigger, why + _notes(notes), des, og, s_new,
-                            state=state)
+                            state=state, scores=(new_sum, run_sum))
 
     def _retune(self, window, mats, trigger, since, notes) -> Update:
         """The drift update before a design is possible: per mode, the running model's
@@ -541,8 +580,8 @@ class Supervisor:
         for i in range(m):
             cands = [(as_statespace(*mode_matrices(*run_mats, i), loop1.fs), "running", 0,
                       np.nan)]
-            if self.designs is not None:
-                des = self.designs[i]
+            des = None if self._warm is None else self._warm[i]
+            if isinstance(des, Design):
                 line = _new_line(data[:, i], start, loop1.fs)
                 models = [(des.model, "")]
                 if line is not None:
@@ -579,20 +618,22 @@ class Supervisor:
         if not (np.isfinite(new_sum) and (not np.isfinite(run_sum)
                                           or new_sum < (1 - self.margin) * run_sum)):
             return self._update(None, False, trigger, f"refused: {head}; {scores}"
-                                + _notes(notes), None, og, s_run, order=order, fudge=fudge)
+                                + _notes(notes), None, og, s_run, order=order, fudge=fudge,
+                                scores=(new_sum, run_sum))
         new = _scaled(controller_matrices(block), 1.0 / og, loop1.fs)
         state = self._state(new, window, _scaled(mats, np.ones(m), loop1.fs), notes)
         # no prediction for it: the window is mostly of the old conditions (the design
         # due drift_wait after the change makes the next one)
         self._pred, self._next, self._buffer = None, None, None
         return self._update(new, True, trigger, f"accepted: {head}; {scores}" + _notes(notes),
-                            None, og, s_new, state=state, order=order, fudge=fudge)
+                            None, og, s_new, state=state, order=order, fudge=fudge,
+                            scores=(new_sum, run_sum))
 
     def _design_mode(self, pol, nv, i) -> Design:
         """``design()`` of one mode, warm-started from its running design when possible."""
         options = dict(self._options)
-        if self.designs is not None:
-            options["previous"] = self.designs[i]
+        if self._warm is not None:
+            options["previous"] = self._warm[i]
         with warnings.catch_warnings():
             # the record was repaired once above; a second pass is counted there
             warnings.simplefilter("ignore", LqgDesignWarning)
@@ -654,7 +695,7 @@ class Supervisor:
         return self._update(None, False, trigger, reason, None, og, np.full(m, np.nan))
 
     def _update(self, ctrl, accepted, trigger, reason, des, og, predicted, *, state=None,
-                order=None, fudge=None):
+                order=None, fudge=None, scores=(np.nan, np.nan)):
         m = og.size
         if order is not None:
             order, fudge = np.array(order, dtype=np.int64), np.array(fudge, dtype=float)
@@ -665,12 +706,13 @@ class Supervisor:
             order = np.array([d.order for d in parts], dtype=np.int64)
             fudge = np.array([d.fudge for d in parts], dtype=float)
         predicted = np.array(predicted, dtype=float).reshape(m)
-        for arr in (og, order, fudge, predicted):
+        scores = np.array(scores, dtype=float).reshape(2)
+        for arr in (og, order, fudge, predicted, scores):
             arr.setflags(write=False)
         if state is not None:
             state.setflags(write=False)
         return Update(ctrl, state, bool(accepted), trigger, reason, des, og, self.probe,
-                      order, fudge, predicted)
+                      order, fudge, predicted, scores)
 
     # ------------------------------------------------------------------ drift
     def _predict(self, block, data, *, accepted=False):
@@ -793,6 +835,24 @@ class Supervisor:
 
 
 # ---------------------------------------------------------------------- helpers
+def _check_previous(previous, method):
+    """``Supervisor(previous=)`` checked: a tuple of one-mode Designs, mappings or None."""
+    if previous is None:
+        return None
+    if isinstance(previous, (str, Mapping, Design)) or not isinstance(previous, Sequence):
+        raise LqgDesignError(
+            "previous must be None or a sequence of one entry per mode (a Design, a mapping "
+            f"{{order, horizon, fudge}} or None), got {type(previous).__name__}")
+    out = tuple(previous)
+    for i, entry in enumerate(out):
+        if entry is not None:
+            try:
+                _previous(entry, method, 1)
+            except LqgDesignError as exc:
+                raise LqgDesignError(f"previous[{i}]: {exc}") from None
+    return out
+
+
 def _scaled(mats, gain, fs) -> control.StateSpace:
     """The controller ``(A, B, C, D)`` with its input scaled per mode by ``gain``."""
     A, B, C, D = mats
