@@ -104,6 +104,13 @@ def test_previous_warm_starts_the_first_update(micado):
     up = sup.update(tel, first.controller)
     stages = [set(d.candidates["stage"]) for d in up.design.designs]
     assert "warm" not in stages[0] and stages[1] == {"warm"}, stages
+    # a refused update keeps the warm start: the running controller is still previous's
+    sup = Supervisor(interval=5.0, window=6.0, design_options=SMALL, previous=previous,
+                     margin=0.9)
+    for trigger in ("first", "scheduled"):
+        up = sup.update(tel, first.controller)
+        assert up.trigger == trigger and not up.accepted and sup.designs is None, up.reason
+        assert all(set(d.candidates["stage"]) == {"warm"} for d in up.design.designs)
     # without previous the first update is a full search in every mode
     assert all("warm" not in set(d.candidates["stage"]) for d in first.design.designs)
 
