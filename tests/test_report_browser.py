@@ -61,14 +61,18 @@ def page(request, tmp_path_factory):
     return path, 6 if one else 7
 
 
-def test_every_figure_renders_with_ink(page, tmp_path):
-    page, n_figures = page
-    probe = tmp_path / "probe.html"
-    probe.write_text(page.read_text().replace("</body>", BOXES, 1))
-    dom = _chromium(tmp_path, "--dump-dom", probe.as_uri())
+def assert_renders_with_ink(html: str, tmp_path) -> int:
+    """Render ``html`` in Chromium at WIDTH: every ``<figure>`` is laid out at full size and
+    drawn (dark lines and text, coloured curves) in a screenshot of the whole page. The boxes
+    are measured at the screenshot's width (the default window is narrower, where text wraps
+    differently). Returns the number of figures."""
+    page, probe = tmp_path / "page.html", tmp_path / "probe.html"
+    page.write_text(html)
+    probe.write_text(html.replace("</body>", BOXES, 1))
+    dom = _chromium(tmp_path, "--dump-dom", f"--window-size={WIDTH},1000", probe.as_uri())
     assert dom.returncode == 0, dom.stderr[-2000:]
     boxes = json.loads(dom.stdout.split('<pre id="boxes">')[1].split("</pre>")[0])
-    assert len(boxes["figures"]) == page.read_text().count("<figure>") == n_figures
+    assert len(boxes["figures"]) == html.count("<figure>")
     height = int(boxes["height"]) + 10
     shot = tmp_path / "page.png"
     res = _chromium(tmp_path, f"--screenshot={shot}", f"--window-size={WIDTH},{height}",
@@ -82,6 +86,12 @@ def test_every_figure_renders_with_ink(page, tmp_path):
         dark = np.mean(crop.mean(axis=2) < 0.5)                       # lines, text, markers
         colour = np.mean(np.ptp(crop, axis=2) > 0.2)                  # coloured curves
         assert crop.std() > 0.05 and dark > 0.002 and colour > 0.001, (top, dark, colour)
+    return len(boxes["figures"])
+
+
+def test_every_figure_renders_with_ink(page, tmp_path):
+    page, n_figures = page
+    assert assert_renders_with_ink(page.read_text(), tmp_path) == n_figures
 
 
 def test_prints_to_pdf(page, tmp_path):

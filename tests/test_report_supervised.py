@@ -7,14 +7,12 @@ updates table against ``run.updates``, and the page is rendered in headless Chro
 
 from __future__ import annotations
 
-import json
 import re
 from html.parser import HTMLParser
 
 import numpy as np
 import pytest
-from matplotlib import image
-from test_report_browser import BOXES, CHROMIUM, WIDTH, _chromium
+from test_report_browser import CHROMIUM, assert_renders_with_ink
 
 import lqgdesign as lq
 import lqgdesign.report
@@ -268,29 +266,7 @@ def test_bad_input_refused(supervised):
 @pytest.mark.skipif(CHROMIUM is None, reason="no Chromium on this machine: install Debian's "
                     "chromium package to run the browser check")
 def test_page_renders_in_a_browser_with_ink(page, tmp_path):
-    path = tmp_path / "supervised.html"
-    lq.report.save_report(page, path)
-    probe = tmp_path / "probe.html"
-    probe.write_text(page.replace("</body>", BOXES, 1))
-    # the boxes measured at the screenshot's width (the default window is narrower, and
-    # the long reasons of the updates table wrap differently there)
-    dom = _chromium(tmp_path, "--dump-dom", f"--window-size={WIDTH},1000", probe.as_uri())
-    assert dom.returncode == 0, dom.stderr[-2000:]
-    boxes = json.loads(dom.stdout.split('<pre id="boxes">')[1].split("</pre>")[0])
-    assert len(boxes["figures"]) == page.count("<figure>") == 2
-    height = int(boxes["height"]) + 10
-    shot = tmp_path / "page.png"
-    res = _chromium(tmp_path, f"--screenshot={shot}", f"--window-size={WIDTH},{height}",
-                    path.as_uri())
-    assert res.returncode == 0 and shot.exists(), res.stderr[-2000:]
-    img = image.imread(shot)[..., :3]
-    assert img.shape[0] >= height - 10 and img.std() > 0.05          # the page is not blank
-    for left, top, w, h in boxes["figures"]:
-        assert w > 400 and h > 150                                    # laid out at full size
-        crop = img[int(top):int(top + h), int(left):int(left + w)]
-        dark = np.mean(crop.mean(axis=2) < 0.5)                       # lines, text, markers
-        colour = np.mean(np.ptp(crop, axis=2) > 0.2)                  # coloured curves
-        assert crop.std() > 0.05 and dark > 0.002 and colour > 0.001, (top, dark, colour)
+    assert assert_renders_with_ink(page, tmp_path) == 2
 
 
 def test_controller_report_shows_the_supervisors_provenance_cards(supervised, tmp_path):
