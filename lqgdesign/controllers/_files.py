@@ -14,9 +14,9 @@ FITS layout (format ``lqgdesign-controller``, version 1), readable by any FITS t
   values are rounded to 15 significant digits (a FITS value holds 20 characters), ``FS`` is
   stored exactly (refused if it cannot be); ``STATE`` (true) when the file holds the
   initial state ``S0``; then the caller's own provenance cards (``save(cards=)``, e.g.
-  ``lqgdesign redesign``'s ``PREVSHA``, ``GUARD``, ``MARGIN``, ``SCOREi``, ``S0FRAME``),
-  standard 8-character keywords with a string, integer, float (rounded as above) or
-  boolean value, none of them one of the layout's own cards;
+  ``lqgdesign redesign``'s ``PREVSHA``, ``GUARD``, ``MARGIN``, ``SCOREi``, ``SCORENEW``,
+  ``SCORERUN``, ``S0FRAME``): standard FITS keywords of at most 8 characters, none of the
+  layout's own, with a string, integer, float (rounded as above) or boolean value;
 - image HDUs ``A1``, ``B1``, ``C1``: the RTC form ``s_k = A1 s_{k-1} + B1 y_k``,
   ``u_k = C1 s_k`` (:func:`lqgdesign.controllers.to_rtc_form`), float64;
 - with ``STATE``, an image HDU ``S0`` of ``NSTATES`` float64 values: the RTC state the
@@ -28,8 +28,8 @@ Every HDU carries ``CHECKSUM``/``DATASUM``, checked on reading (as for telemetry
 changed byte, header card or matrix entry is refused, and so is a file whose checksum cards
 were removed, unless it is read with ``verify=False``.
 NPZ layout: arrays ``A1``, ``B1``, ``C1`` (and ``S0`` with ``STATE``) and one 0-d string
-array ``header`` holding the primary header's keys and values as JSON (no object arrays: read with
-``allow_pickle=False``), among them ``SHA256``: the SHA-256 of every array of the archive,
+array ``header`` holding the primary header's keys and values as JSON (no object arrays:
+read with ``allow_pickle=False``), among them ``SHA256``: the SHA-256 of every array of the archive,
 the header standing in as the 0-d string array of ``json.dumps(header, sort_keys=True)``
 without ``SHA256`` (so any changed value, matrix entry or key, or an added array, changes
 it), by the rule of ``lqgdesign._files.array_digest``, checked on reading the same way as
