@@ -104,3 +104,89 @@ def test_no_stabilising_solution_raises():
     C = np.array([[0.0, 1.0]])
     with pytest.raises(lq.RiccatiError, match="no stabilising"):
         solve_filter_riccati(A, C, np.eye(2), np.eye(1))
+
+
+def _scipy_P(A, C, Q, R, S):
+    return sla.solve_discrete_are(A.T, C.T, Q, R, s=S)
+
+
+def _first_order_error(A, C, Q, R, S, P):
+    """Norm of the Newton-Hewer correction at ``P``: the first-order distance from ``P`` to the
+    exact solution (the residual mapped through the inverse of ``X -> X - Acl X Acl^T``)."""
+    from lqgdesign._linalg import stein
+    G = A @ P @ C.T + S
+    K = np.linalg.solve((C @ P @ C.T + R).T, G.T).T
+    res = A @ P @ A.T + Q - K @ G.T - P
+    Acl = A - K @ C
+    return np.linalg.norm(stein(Acl, (res + res.T) / 2))
+
+
+def _design_equations():
+    """Filter Riccati equations the designs solve, each (label, A, C, Q, R, S)."""
+    out = []
+    # the LQG filter of vibration models (controllers.lqg: Q = B B^T, R = D D^T + r, S = B D^T)
+    vib = (lq.DisturbanceModel.vibration(20.0, 0.05, 3.0, fs=FS)
+           + lq.DisturbanceModel.vibration(55.0, 2e-3, 1.0, fs=FS)
+           + lq.DisturbanceModel.ar([0.95], 1.0, fs=FS))
+    for fudge in (0.1, 1.0, 10.0):
+        out.append((f"vibrations fudge {fudge:g}", *_problem(vib, fudge * 0.5)))
+    out.append(("windshake-like, small noise",
+                *_problem(windshake_like(), 1e-7 * windshake_like().variance()[0])))
+    # near-marginal: a 60 Hz line of damping 1e-4 under heavy noise, the predictor's radius
+    # within 1e-4 of 1 (its pole is at radius 1 - 7.5e-5)
+    line = lq.DisturbanceModel.vibration(60.0, 1e-4, 1.0, fs=FS)
+    out.append(("near-marginal line", *_problem(line, 1e6 * line.variance()[0])))
+    # correlated noise, S = K Sp far from 0: the LQG of an innovation-form model (what the
+    # subspace identification delivers) ...
+    form = vib.innovation_form(0.5)
+    A, C, K, Sp = form.A, form.C, form.K, form.innovation_cov
+    model = lq.DisturbanceModel.from_innovation(form)
+    out.append(("innovation-form model", *_problem(model, 0.5)))
+    # ... and the noise removal's equation on it (identify: Q = K Sp K^T, R = Sp - nv,
+    # S = K Sp), with nv 0.9 of the largest removable (then Q - S R^-1 S^T is indefinite)
+    z = np.exp(1j * np.linspace(0, np.pi, 4001))
+    phi = min(float(np.abs((C @ np.linalg.solve(zi * np.eye(A.shape[0]) - A, K))[0, 0]
+                           + 1) ** 2 * Sp[0, 0]) for zi in z)
+    out.append(("noise removal", A, C, K @ Sp @ K.T, Sp - 0.9 * phi * np.eye(1), K @ Sp))
+    return out
+
+
+@pytest.mark.parametrize("label, A, C, Q, R, S", _design_equations(),
+                         ids=[e[0] for e in _design_equations()])
+def test_sda_first_route_agrees_with_scipy(label, A, C, Q, R, S):
+    # the SDA answer is taken first on these equations; scipy's QZ solver is an independent
+    # route to the same unique stabilising solution
+    sol = solve_filter_riccati(A, C, Q, R, S)
+    assert sol.method == "sda"
+    _check_stabilising(A, C, Q, R, S, sol)
+    P_scipy = _scipy_P(A, C, Q, R, S)
+    assert riccati_residual(A, C, Q, R, S, P_scipy) < 1e-12
+    # two approximate solutions differ by at most the sum of their distances to the exact one;
+    # each distance is estimated to first order by its Newton correction (the residual times
+    # the conditioning of the equation, which grows as the predictor nears the unit circle);
+    # a factor 10 covers the second-order terms, 1e-15 ||P|| the rounding of P itself
+    bound = (_first_order_error(A, C, Q, R, S, sol.P)
+             + _first_order_error(A, C, Q, R, S, P_scipy))
+    assert np.linalg.norm(sol.P - P_scipy) <= 10 * bound + 1e-15 * np.linalg.norm(P_scipy)
+    # and the gain the controller uses, relative to its largest entry: the worst seen here is
+    # 5e-13 (the near-marginal line, whose conditioning is ~1/(1 - radius) = 1e4 times that of
+    # the others); 1e-8 leaves four decades for other BLAS builds and is still far below any
+    # change a design would notice
+    K_scipy = np.linalg.solve((C @ P_scipy @ C.T + R).T, (A @ P_scipy @ C.T + S).T).T
+    np.testing.assert_allclose(sol.K, K_scipy, rtol=0, atol=1e-8 * np.abs(K_scipy).max())
+
+
+def test_fallback_to_scipy_when_sda_cannot_solve():
+    # a scalar equation whose cross term makes Q - S R^-1 S^T = -1 (indefinite, as in the
+    # noise removal's equations) and so the doubling's first W = 1 + G H exactly 0: SDA fails
+    # outright, and scipy's solver must give the answer. The DARE reduces to
+    # P^2 + (4a - a^2 - 2) P + 1 = 0: P = 4 (K = 0, A - K C = -0.5) or P = 1/4 (unstable)
+    A, C, Q, R, S = (np.array([[x]]) for x in (-0.5, 1.0, 3.0, 1.0, 2.0))
+    with pytest.raises(np.linalg.LinAlgError):
+        _sda(A, C, Q, R, S)
+    sol = solve_filter_riccati(A, C, Q, R, S)
+    assert sol.method == "scipy"
+    # the closed form to rounding (the quadratic's roots are well separated)
+    np.testing.assert_allclose(sol.P, [[4.0]], rtol=1e-12)
+    np.testing.assert_allclose(sol.K, [[0.0]], atol=1e-12)
+    assert sol.residual <= riccati.GOOD_RESIDUAL
