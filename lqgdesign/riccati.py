@@ -8,7 +8,7 @@ with the one-step predictor gain ``K = (A P C^T + S)(C P C^T + R)^{-1}``, the
 innovation covariance ``C P C^T + R`` and the predictor ``A - K C`` stable.
 
 The structured doubling algorithm (SDA) is tried first: on the equations of the
-designs it is three times faster than scipy's QZ-based ``solve_discrete_are`` and
+designs it is two to three times faster than scipy's QZ-based ``solve_discrete_are``, and
 as accurate. Every answer is checked by its relative residual and by the
 stability of ``A - K C``, and taken as it is when the residual is at most
 ``GOOD_RESIDUAL`` with ``A - K C`` stable: that pair identifies the unique
