@@ -19,7 +19,6 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
-from matplotlib.figure import Figure
 
 import lqgdesign as lq
 
@@ -65,10 +64,7 @@ def run(tmp_path_factory):
                 warnings.simplefilter("always")
                 for cell in cells:
                     exec(compile(cell, str(DOCS / f"{page}.md"), "exec"), ns)
-            # pyplot's figures, and the report's (a Figure built without pyplot, shown by
-            # the notebook as a cell's value)
-            figures = len(plt.get_fignums()) + sum(
-                isinstance(x, Figure) and x.canvas.manager is None for x in ns.values())
+            figures = len(plt.get_fignums())
         finally:
             os.chdir(here)
             plt.show = show

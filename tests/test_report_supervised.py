@@ -12,6 +12,7 @@ from html.parser import HTMLParser
 
 import numpy as np
 import pytest
+from matplotlib.figure import Figure
 from test_report_browser import CHROMIUM, assert_renders_with_ink
 
 import lqgdesign as lq
@@ -261,6 +262,23 @@ def test_bad_input_refused(supervised):
             supervised_summary(run, frozen=frozen, short_block=short)
     with pytest.raises(LqgDesignError, match="loop"):
         supervised_report(run, frozen=frozen, loop=lq.Loop(1000.0, 2))
+    used = Figure()
+    used.subplots()
+    for fig in (used, "figure"):                 # a figure already drawn in, not a figure
+        with pytest.raises(LqgDesignError, match="fig must be an empty matplotlib Figure"):
+            supervised_figure(run, frozen=frozen, fig=fig)
+
+
+def test_figure_draws_in_the_figure_given(supervised):
+    run, night, frozen = supervised
+    given = Figure()
+    assert supervised_figure(run, frozen=frozen, fig=given) is given
+    ours = supervised_figure(run, frozen=frozen)
+    assert len(given.axes) == len(ours.axes) == 4      # two modes, ratios, og
+    for a, b in zip(given.axes, ours.axes, strict=True):
+        assert len(a.lines) == len(b.lines)
+        for la, lb in zip(a.lines, b.lines, strict=True):
+            np.testing.assert_array_equal(la.get_xydata(), lb.get_xydata())
 
 
 @pytest.mark.skipif(CHROMIUM is None, reason="no Chromium on this machine: install Debian's "

@@ -236,7 +236,7 @@ def supervised_summary(run, *, night=None, frozen=None, events=None,
 def supervised_figure(run, *, night=None, frozen=None, events=None, block=SUPERVISED_BLOCK,
                       start=SUPERVISED_START, lag=SUPERVISED_LAG,
                       short_block=SUPERVISED_SHORT_BLOCK, title=None,
-                      summary=None) -> Figure:
+                      summary=None, fig=None) -> Figure:
     """The residual of a supervised run against its frozen-time bound, over time.
 
     One panel per mode (the first :data:`~lqgdesign.report.REPORT_MODES`): the residual's
@@ -271,10 +271,14 @@ def supervised_figure(run, *, night=None, frozen=None, events=None, block=SUPERV
         The run's summary, if already computed with the same arguments (it is not
         recomputed; the other arguments but ``run``, ``night`` and ``title`` are then
         ignored).
+    fig : matplotlib.figure.Figure, optional
+        An empty figure to draw in, e.g. ``matplotlib.pyplot.figure()`` for a notebook or
+        a window (default: a new figure outside pyplot, 11 in wide).
 
     Returns
     -------
     matplotlib.figure.Figure
+        ``fig`` when given.
     """
     if summary is None:
         summary = supervised_summary(run, night=night, frozen=frozen, events=events,
@@ -286,7 +290,10 @@ def supervised_figure(run, *, night=None, frozen=None, events=None, block=SUPERV
     _, _, updates = _check_run(run)
     shown = list(range(min(summary.n_modes, REPORT_MODES)))
     n_rows = len(shown) + 2
-    fig = Figure(figsize=(11.0, 2.4 * n_rows), layout="constrained")
+    if fig is None:
+        fig = Figure(figsize=(11.0, 2.4 * n_rows), layout="constrained")
+    elif not isinstance(fig, Figure) or fig.axes:
+        raise LqgDesignError(f"fig must be an empty matplotlib Figure, got {fig!r}")
     axes = fig.subplots(n_rows, 1, sharex=True, squeeze=False)[:, 0]
     _draw_mean_squares(axes[:len(shown)], summary, shown, getattr(night, "unit", "units"))
     _draw_ratios(axes[len(shown)], summary, shown)
