@@ -495,18 +495,25 @@ class Supervisor:
         notes.append("og " + ", ".join(f"{g:.4g}+-{s:.2g}" + ("" if ok else " (not used)")
                                        for g, s, ok in zip(og, std, good, strict=True)))
 
-    def _redesign(self, window, mats, trigger, notes) -> Update:
-        loop1, m, og = self.loop, self._m, self.og_est.copy()
+    def _window_pol(self, window, og):
+        """The window's POL at the og estimate ``og`` (glitches repaired, mean removed), its
+        noise variance per mode (given or estimated) and the mask of the repaired samples."""
+        loop1 = self.loop
         tel = Telemetry(window.measurements, window.commands, fs=loop1.fs, delay=loop1.delay,
                         og_est=og)
         with warnings.catch_warnings():
             # counted in the reason instead of a warning per update
             warnings.simplefilter("ignore", LqgDesignWarning)
             data, _, _, outliers = _input(tel, None, None)
-        if outliers.any():
-            notes.append(f"{int(outliers.sum())} glitch sample(s) repaired")
         nv = (_noise_var(data, loop1.fs, None) if self._noise_var is None
               else self._noise_var / og**2)
+        return data, nv, outliers
+
+    def _redesign(self, window, mats, trigger, notes) -> Update:
+        loop1, m, og = self.loop, self._m, self.og_est.copy()
+        data, nv, outliers = self._window_pol(window, og)
+        if outliers.any():
+            notes.append(f"{int(outliers.sum())} glitch sample(s) repaired")
         holdout = float(self._options.get("holdout", DESIGN_HOLDOUT))
         n_train = data.shape[0] - int(round(holdout * data.shape[0]))
         running = _scaled(mats, og, loop1.fs)           # the running one on y / og_est
@@ -565,13 +572,7 @@ class Supervisor:
         the window's POL and averaging over the ``since`` frames since the change; the best
         of each mode (the running block among them) goes to the guard."""
         loop1, m, og = self.loop, self._m, self.og_est.copy()
-        tel = Telemetry(window.measurements, window.commands, fs=loop1.fs, delay=loop1.delay,
-                        og_est=og)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", LqgDesignWarning)
-            data, _, _, _ = _input(tel, None, None)
-        nv = (_noise_var(data, loop1.fs, None) if self._noise_var is None
-              else self._noise_var / og**2)
+        data, nv, _ = self._window_pol(window, og)
         start = max(data.shape[0] - since, 0)
         running = _scaled(mats, og, loop1.fs)
         s_run = _score(running, data, loop1, nv, start)
