@@ -273,6 +273,15 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _check_telemetry_matches(tel, cf, what: str) -> None:
+    """Refuse telemetry whose modes, rate or delay are not those of the controller file
+    ``cf`` (``what`` names it in the message)."""
+    if tel.n_modes != cf.n_modes or abs(tel.fs - cf.fs) > 1e-9 * cf.fs or tel.delay != cf.delay:
+        raise LqgDesignError(
+            f"telemetry ({tel.n_modes} modes, {tel.fs:g} Hz, delay {tel.delay}) must match "
+            f"{what} ({cf.n_modes} modes, {cf.fs:g} Hz, delay {cf.delay})")
+
+
 def _noise_option(p):
     p.add_argument("--noise-var", metavar="V[,V...]",
                    help="measurement noise variance of the record's POL, one for every mode or "
@@ -436,12 +445,7 @@ def _analyze(args) -> int:
         if args.telemetry:
             tel, outliers = identify.repair_telemetry(
                 _read_telemetry(args.telemetry, args.fs, args.delay, plain=(cf.fs, cf.delay)))
-            if tel.n_modes != cf.n_modes or abs(tel.fs - cf.fs) > 1e-9 * cf.fs \
-                    or tel.delay != cf.delay:
-                raise LqgDesignError(
-                    f"telemetry ({tel.n_modes} modes, {tel.fs:g} Hz, delay {tel.delay}) must "
-                    f"match the controller ({cf.n_modes} modes, {cf.fs:g} Hz, delay "
-                    f"{cf.delay})")
+            _check_telemetry_matches(tel, cf, "the controller")
             # the noise of the record analysed: given, else estimated from it (the
             # controller file's NOISEi are the noise of the record it was designed on)
             nv = _given_noise_var(args.noise_var, tel)
@@ -573,12 +577,7 @@ def _redesign(args) -> int:
             raise LqgDesignError(f"--previous {args.previous!r} is a split controller (two "
                                  "outputs per mode): redesign replaces a one-mirror controller")
         tel = _read_telemetry(args.telemetry, args.fs, args.delay, plain=(cf.fs, cf.delay))
-        if tel.n_modes != cf.n_modes or abs(tel.fs - cf.fs) > 1e-9 * cf.fs \
-                or tel.delay != cf.delay:
-            raise LqgDesignError(
-                f"telemetry ({tel.n_modes} modes, {tel.fs:g} Hz, delay {tel.delay}) must match "
-                f"the controller of --previous ({cf.n_modes} modes, {cf.fs:g} Hz, delay "
-                f"{cf.delay})")
+        _check_telemetry_matches(tel, cf, "the controller of --previous")
         if tel.n_steps - tel.delay < tune.DESIGN_MIN_STEPS:
             raise LqgDesignError(
                 f"telemetry {args.telemetry!r} must give at least {tune.DESIGN_MIN_STEPS} POL "
