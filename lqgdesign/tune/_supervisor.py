@@ -87,6 +87,7 @@ import numpy as np
 import scipy.stats
 
 from .. import _validate as v
+from .._files import one_line
 from .._linsim import lsim
 from ..analysis import margins, open_loop, replay_variance
 from ..analysis._closed_loop import closed_loop_matrices
@@ -919,8 +920,8 @@ def _new_line(pol, start, fs):
 
 
 def _one_line(exc) -> str:
-    text = " ".join(str(exc).split())
-    return text or type(exc).__name__
+    """An exception's message on one line, or its type's name when it has none."""
+    return one_line(exc) or type(exc).__name__
 
 
 def _notes(notes) -> str:
