@@ -10,7 +10,9 @@ columns, split into the past ``Y_p`` (block rows ``0 .. i-1``) and the future
    Cholesky factor of the ``2 i m`` square sample covariance of the Hankel rows
    (``Q`` is never formed, nor any ``j x j`` matrix). The
    orthogonal projection of the future on the past is ``O_i = Y_f / Y_p = L_21 Q_1^T``.
-2. Weighted SVD ``W_1 L_21 = U S V^T``. ``weighting="cva"`` (canonical variate
+2. Weighted SVD ``W_1 L_21 = U S V^T`` (``U`` and ``S^2`` as the eigen-decomposition of
+   ``M M^T``, ``M = W_1 L_21``; values at or below ``RANK_TOL`` = 1e-7 of the largest are
+   resolved only to ~1e-8 of it). ``weighting="cva"`` (canonical variate
    analysis, W. E. Larimore, Proc. 29th IEEE CDC 1990, 596): ``W_1 = L_f^{-1}`` with
    ``L_f L_f^T = Y_f Y_f^T / j``, and the singular values are the canonical
    correlations between past and future (in [0, 1]). ``weighting="n4sid"``
@@ -60,6 +62,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 from numpy.lib.stride_tricks import sliding_window_view
+from scipy import signal
 
 from .. import _validate as v
 from ..errors import LqgDesignError, RiccatiError
@@ -82,6 +85,9 @@ WEIGHTINGS = ("cva", "n4sid")
 COLUMNS_PER_ROW = 10
 #: smallest default horizon (samples)
 MIN_DEFAULT_HORIZON = 30
+#: singular values at or below this fraction of the largest count as zero (they come from
+#: the eigenvalues of ``M M^T``, whose rounding is ``1e-16 s_1^2``)
+RANK_TOL = 1e-7
 
 
 @dataclass(frozen=True, eq=False)
@@ -95,7 +101,8 @@ class SubspaceResult(IdentificationResult):
         innovation covariance).
     singular_values : (horizon * n_modes,) array
         All singular values of the weighted projection (canonical correlations
-        for CVA), for order selection.
+        for CVA), for order selection (those below ``RANK_TOL`` times the largest to
+        about 1e-8 of it).
     horizon : int
         Number of block rows ``i`` of the past and of the future.
     weighting : str
@@ -168,25 +175,29 @@ def _check(pol, fs, horizon, order=None, weighting="cva"):
 
 
 def _lq(y, i):
-    """Lower-triangular ``L`` of ``[Y_p; Y_f] / sqrt(j) = L Q^T``, shape (2 i m, 2 i m).
+    """Lower-triangular ``L`` of ``[Y_p; Y_f] / sqrt(j) = L Q^T``, shape (2 i m, 2 i m), and
+    the Cholesky factor ``L_f`` of the future rows' covariance ``Y_f Y_f^T / j = L_22 L_22^T +
+    L_21 L_21^T`` (None on the QR route: see :func:`_weighted_svd`).
 
     ``L`` is the Cholesky factor of the sample covariance ``G / j`` of the Hankel rows
     (the same ``L`` as the LQ factorisation, in exact arithmetic), with ``G = H^T H`` formed
     by :func:`_hankel_gram` in ``O(j i m^2 + i^2 m^2)`` operations instead of the
-    ``O(j i^2 m^2)`` of the product. Squaring the condition number is harmless here, since
-    POL data always hold white measurement noise, which bounds it by (signal power / noise
-    floor); if the factorisation fails nonetheless the QR route is taken.
+    ``O(j i^2 m^2)`` of the product; ``L_f`` is that of its future block. Squaring the
+    condition number is harmless here, since POL data always hold white measurement noise,
+    which bounds it by (signal power / noise floor); if the factorisation fails nonetheless
+    the QR route is taken.
     """
     n_steps, m = y.shape
     j = n_steps - 2 * i + 1
     try:
-        return np.linalg.cholesky(_hankel_gram(y, i) / j)
+        cov = _hankel_gram(y, i) / j
+        return np.linalg.cholesky(cov), np.linalg.cholesky(cov[i * m:, i * m:])
     except np.linalg.LinAlgError:
         H = sliding_window_view(y, 2 * i, axis=0)          # (j, m, 2i): H[t, :, s] = y_{t+s}
         H = H.transpose(0, 2, 1).reshape(j, 2 * i * m)     # row t: [y_t, .., y_{t+2i-1}]
         R = np.linalg.qr(H, mode="r")                  # (2 i m, 2 i m)
         sign = np.where(np.diag(R) < 0, -1.0, 1.0)     # so that diag(L) >= 0
-        return (sign[:, None] * R).T / np.sqrt(j)
+        return (sign[:, None] * R).T / np.sqrt(j), None
 
 
 def _hankel_gram(y, i):
@@ -204,11 +215,12 @@ def _hankel_gram(y, i):
     n2 = 2 * i
     j = n_steps - n2 + 1
     G = np.empty((n2, m, n2, m))
-    # the first block row lag by lag, G_0u = y_{0..j-1}^T y_{u..u+j-1}, on views of y (the
-    # Hankel matrix itself, j x 2 i m, is never formed: copying it cost more than the sums)
-    head = y[:j].T
-    for u in range(n2):
-        G[0, :, u] = head @ y[u:u + j]
+    # the first block row, G_0u[a, b] = sum_t y_t[a] y_{t+u}[b] for the 2 i lags u at once:
+    # scipy's cross-correlation (by FFT at these lengths, rounding ~1e-16 of max |G|; the
+    # Hankel matrix itself, j x 2 i m, is never formed)
+    for a in range(m):
+        for b in range(m):
+            G[0, a, :, b] = signal.correlate(y[:, b], y[:j, a], mode="valid")
     z_in = y[j:j + n2 - 1].reshape(-1)               # samples entering the window
     z_out = y[:n2 - 1].reshape(-1)                   # samples leaving it
     D = (np.outer(z_in, z_in) - np.outer(z_out, z_out)).reshape(n2 - 1, m, n2 - 1, m)
@@ -219,17 +231,32 @@ def _hankel_gram(y, i):
     return (G + G.T) / 2
 
 
-def _weighted_svd(L, i, m, weighting):
+def _weighted_svd(L, Lf, i, m, weighting, top=None):
+    """Step 2 of the module docstring: ``(U, s, L_f)`` of ``W_1 L_21 = U S V^T`` (``L_f`` None
+    for ``"n4sid"``; ``Lf`` from :func:`_lq`, computed here from ``L`` when None), the
+    ``top`` leading singular values and vectors only when given (all ``i m`` by default).
+
+    ``U`` and ``s`` are the eigenvectors and the square roots of the eigenvalues of
+    ``M M^T``, ``M = W_1 L_21`` (``V`` is never needed): half the work of LAPACK's SVD of
+    ``M`` (a third less again for a few leading ones), and the same to rounding for every
+    singular value above :data:`RANK_TOL` ``s_1`` (below it, a value is known only to
+    about ``1e-8 s_1``, so it counts as zero in the rank).
+    """
     im = i * m
     L21 = L[im:, :im]
     if weighting == "cva":
-        Lf = np.linalg.cholesky(L[im:, :] @ L[im:, :].T)
+        if Lf is None:
+            Lf = np.linalg.cholesky(L[im:, :] @ L[im:, :].T)
         M = sla.solve_triangular(Lf, L21, lower=True)
     else:
         Lf = None
         M = L21
-    U, s, _ = np.linalg.svd(M)
-    return U, s, Lf
+    if top is None or top >= im:
+        w, U = sla.eigh(M @ M.T, driver="evd", check_finite=False)
+    else:
+        w, U = sla.eigh(M @ M.T, subset_by_index=[im - top, im - 1], driver="evr",
+                        check_finite=False)
+    return U[:, ::-1], np.sqrt(np.maximum(w[::-1], 0.0)), Lf
 
 
 def subspace_singular_values(pol, horizon, *, fs, weighting: str = "cva") -> np.ndarray:
@@ -251,7 +278,7 @@ def subspace_singular_values(pol, horizon, *, fs, weighting: str = "cva") -> np.
         ``"cva"`` or ``"n4sid"``.
     """
     y, fs, i = _check(pol, fs, horizon, weighting=weighting)
-    _, s, _ = _weighted_svd(_lq(y, i), i, y.shape[1], weighting)
+    _, s, _ = _weighted_svd(*_lq(y, i), i, y.shape[1], weighting)
     return s
 
 
@@ -316,11 +343,12 @@ def subspace(pol, order, *, fs, horizon=None, weighting: str = "cva",
     return _estimate(y, fs, order, i, weighting, r, _projection(y, i, weighting))
 
 
-def _projection(y, i, weighting):
+def _projection(y, i, weighting, top=None):
     """Steps 1 and 2 of the module docstring on the centred ``y``: ``(L, U, s, Lf)``, which
-    every order at horizon ``i`` shares (a search over orders computes them once)."""
-    L = _lq(y, i)
-    U, s, Lf = _weighted_svd(L, i, y.shape[1], weighting)
+    every order at horizon ``i`` shares (a search over orders computes them once); with
+    ``top``, only the leading ``top`` singular values and vectors (orders up to ``top``)."""
+    L, Lf = _lq(y, i)
+    U, s, Lf = _weighted_svd(L, Lf, i, y.shape[1], weighting, top)
     return L, U, s, Lf
 
 
@@ -331,8 +359,8 @@ def _estimate(y, fs, order, i, weighting, r, projection) -> SubspaceResult:
     m = y.shape[1]
     im = i * m
     n = order
-    if s[n - 1] <= 1e-12 * s[0]:
-        rank = int(np.sum(s > 1e-12 * s[0]))
+    if s[n - 1] <= RANK_TOL * s[0]:
+        rank = int(np.sum(s > RANK_TOL * s[0]))
         raise LqgDesignError(
             f"order must be at most the numerical rank of the projection ({rank}), got {order}")
     Un = U[:, :n] * np.sqrt(s[:n])
