@@ -16,6 +16,7 @@ from lqgdesign.identify import (
     select_order,
 )
 from lqgdesign.identify._predictor import burn_in, predictor_form
+from lqgdesign.models import InnovationForm
 
 FS = 500.0
 N = 20_000
@@ -63,6 +64,32 @@ def test_k_step_prediction_error_matches_minimum_variance(vib):
     np.testing.assert_allclose(pe1, form.innovation_cov[0, 0], rtol=0.04)
     np.testing.assert_allclose(pe2, bound2, rtol=0.06)
     assert pe2[0] > pe1[0]
+
+
+@pytest.mark.parametrize("steps", [1, 2, 3])
+def test_prediction_error_from_a_start_sample(steps):
+    """An AR(1) record ``p_t = a p_{t-1} + e_t``: its ``s``-step predictor is ``a^s p_{t-s}``
+    in closed form, so the error averaged from ``start`` on is known sample by sample."""
+    a, n, start = 0.9, 4000, 2800
+    gen = np.random.default_rng(5)
+    e = gen.standard_normal(n)
+    p = np.empty(n)
+    p[0] = e[0]
+    for t in range(1, n):
+        p[t] = a * p[t - 1] + e[t]
+    p -= p.mean()      # prediction_error removes the mean; the closed form runs on the same
+    # innovation form: x+ = a x + a e, p = x + e (x_t = a p_{t-1})
+    model = DisturbanceModel.from_innovation(
+        InnovationForm(np.array([[a]]), np.array([[1.0]]), np.array([[a]]),
+                       np.array([[1.0]]), FS))
+    direct = np.mean((p[start:] - a**steps * p[start - steps:n - steps]) ** 2)
+    got = prediction_error(model, p, steps=steps, start=start)
+    np.testing.assert_allclose(got, [direct], rtol=1e-12)
+    # the default: from the end of the burn-in (here steps - 1 + n_states samples)
+    assert prediction_error(model, p, steps=steps)[0] != pytest.approx(got[0], rel=1e-9)
+    for bad in (steps - 2, n - 1, 2.5):
+        with pytest.raises(LqgDesignError, match="start"):
+            prediction_error(model, p, steps=steps, start=bad)
 
 
 def test_ljung_box_null_distribution():

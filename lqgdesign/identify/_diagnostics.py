@@ -54,13 +54,14 @@ def innovations(model: DisturbanceModel, pol) -> np.ndarray:
     return _innovations(predictor_form(model), y)
 
 
-def prediction_error(model: DisturbanceModel, pol, *, steps: int = 1) -> np.ndarray:
+def prediction_error(model: DisturbanceModel, pol, *, steps: int = 1,
+                     start: int | None = None) -> np.ndarray:
     """Variance of the ``steps``-ahead prediction error of the model's predictor on ``pol``.
 
     The prediction of ``p_{k+s-1}`` from ``p_0 .. p_{k-1}`` is ``C A^{s-1} xh_k``;
     the error variance is averaged over the record after the predictor's burn-in
-    (the identification stage's burn-in rule). For ``steps = 1`` it is the
-    innovation variance on the data.
+    (the identification stage's burn-in rule), or from sample ``start`` on. For
+    ``steps = 1`` it is the innovation variance on the data.
 
     Parameters
     ----------
@@ -70,6 +71,11 @@ def prediction_error(model: DisturbanceModel, pol, *, steps: int = 1) -> np.ndar
         The measured sequence; its mean is removed.
     steps : int
         Prediction horizon ``s`` (>= 1).
+    start : int, optional
+        First sample whose prediction error is averaged, in ``[steps - 1, n_steps - 2]``:
+        the predictor runs from ``xh_0 = 0`` over the whole record, so the samples before
+        ``start`` (for instance the training part of a record) warm it up. Default: the
+        end of the burn-in.
 
     Returns
     -------
@@ -80,12 +86,17 @@ def prediction_error(model: DisturbanceModel, pol, *, steps: int = 1) -> np.ndar
     model = _check_model(model, y.shape[1])
     y, _ = _centred(y, model.fs, min_steps=steps + 8,
                     why=f"steps + 8 for steps = {steps}")
+    if start is not None:
+        start = v.integer("start", start, minimum=0)
+        if not steps - 1 <= start <= y.shape[0] - 2:
+            raise LqgDesignError(f"start must be in [steps - 1, n_steps - 2] = "
+                                 f"[{steps - 1}, {y.shape[0] - 2}], got {start}")
     form = predictor_form(model)
     A, C, K = form.A, form.C, form.K
     H = C @ np.linalg.matrix_power(A, steps - 1)
     pred = lsim(A - K @ C, K, H, np.zeros((C.shape[0],) * 2), y)   # pred[k] = p^_{k+s-1}
-    err = y[steps - 1:] - pred[:y.shape[0] - steps + 1]
-    skip = burn_in(form, err.shape[0])
+    err = y[steps - 1:] - pred[:y.shape[0] - steps + 1]            # err[k]: sample k+s-1
+    skip = burn_in(form, err.shape[0]) if start is None else start - steps + 1
     return np.mean(err[skip:] ** 2, axis=0)
 
 
