@@ -36,6 +36,8 @@ minimum over many small bands (measured on white noise, 15 000 samples at
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy import optimize, stats
 
@@ -78,7 +80,13 @@ def noise_variance(pol, *, fs, fmin=None) -> np.ndarray:
     n = y.shape[0]
     nperseg = min(SEGMENT, n // 8)
     nperseg -= nperseg % 2                    # welch_psd takes even segments (grid ends at fs/2)
-    psd = welch_psd(y, fs=fs, nperseg=nperseg, window="hann", overlap=0.5, detrend="constant")
+    # each segment's mean is removed (module docstring) without scipy's per-segment detrend
+    # call: the periodic Hann window's DFT is zero from the second bin on, so a segment's
+    # mean changes only the bins at 0 and fs / nperseg, which no band below uses unless an
+    # fmin that low is given
+    lowest = fs / 8 if fmin is None else v.positive("fmin", fmin)
+    detrend = "constant" if lowest < 2 * fs / nperseg else False
+    psd = welch_psd(y, fs=fs, nperseg=nperseg, window="hann", overlap=0.5, detrend=detrend)
     f, S = psd.freqs, psd.values
     n_seg = 1 + (n - nperseg) // (nperseg - nperseg // 2)
     nu = 2 * n_seg
@@ -104,6 +112,7 @@ def noise_variance(pol, *, fs, fmin=None) -> np.ndarray:
     return np.min(medians, axis=0) / _min_median_bias(nu, per, n_bands) * fs / 2
 
 
+@functools.lru_cache(maxsize=64)   # a few record lengths recur (a supervisor's windows)
 def _min_median_bias(nu: int, n_bins: int, n_bands: int) -> float:
     """Median of ``min`` over ``n_bands`` of the median of ``n_bins`` iid ``chi2_nu / nu``."""
     k = n_bins // 2 + 1                       # the median is the k-th smallest (n_bins odd)

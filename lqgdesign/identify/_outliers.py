@@ -445,15 +445,19 @@ def _ar_filter(y: np.ndarray, bad: np.ndarray) -> np.ndarray:
     clean = np.flatnonzero(~np.lib.stride_tricks.sliding_window_view(bad, p + 1).any(axis=1))
     clean = clean[np.linspace(0, clean.size - 1, min(clean.size, _FIT_WINDOWS)).astype(int)]
     win = y[clean[:, None] + np.arange(p + 1)]
-    lhs = np.vstack([win[:, p - 1::-1], win[:, 1:]])
-    rhs = np.concatenate([win[:, p], win[:, 0]])
-    # the normal equations when they are well conditioned (cond(G) < 1e8: the coefficients
+    # forward equations: win[:, p] from win[:, p-1..0]; backward: win[:, 0] from win[:, 1..p]
+    past = slice(p - 1, None, -1)
+    # the normal equations when they are well conditioned (cond < 1e8: the coefficients
     # within ~1e-8 of least squares', five times faster, which counts over thousands of
-    # modes), else least squares by SVD
-    gram = lhs.T @ lhs
+    # modes), both directions' from the one Gram matrix of the windows; else least squares
+    # by SVD
+    W = win.T @ win
+    gram = W[past, past] + W[1:, 1:]
     if np.linalg.cond(gram) < 1e8:
-        coef = sla.solve(gram, lhs.T @ rhs, assume_a="pos", check_finite=False)
+        coef = sla.solve(gram, W[past, p] + W[1:, 0], assume_a="pos", check_finite=False)
     else:
+        lhs = np.vstack([win[:, past], win[:, 1:]])
+        rhs = np.concatenate([win[:, p], win[:, 0]])
         coef = sla.lstsq(lhs, rhs, cond=np.finfo(float).eps * max(lhs.shape),
                          lapack_driver="gelsd", check_finite=False)[0]
     return np.concatenate([[1.0], -coef])
