@@ -58,19 +58,42 @@ def test_warm_start_evaluates_few_candidates(case):
     _, _, prev, full, warm, messages = case
     c = warm.candidates
     assert set(c["stage"]) == {"warm"}
-    # three orders around the previous one, at most WARM_MAX_STEPS more, one longer
-    # horizon, then the fudge's parabola (two sides and its vertex): far fewer than the
-    # full search's grid
-    assert len(set(c["order"])) <= 3 + WARM_MAX_STEPS
-    assert prev.order in set(c["order"])
-    assert c.size <= 3 + WARM_MAX_STEPS + 1 + 3
+    # the walk screens three orders around the previous one, at most WARM_MAX_STEPS more
+    # and one longer horizon by their held-out prediction error (rows without a fudge);
+    # one model is denoised and scored, at the fudge's parabola (two sides and its vertex)
+    screened = c[np.isnan(c["fudge"])]
+    scored = c[~np.isnan(c["fudge"])]
+    assert len(set(screened["order"])) <= 3 + WARM_MAX_STEPS
+    assert prev.order in set(screened["order"])
+    assert screened.size <= 3 + WARM_MAX_STEPS + 1
+    assert np.all(np.isnan(screened["score"])) and np.all(np.isfinite(screened["prediction_error"]))
+    assert {(int(o), int(h)) for o, h in zip(scored["order"], scored["horizon"], strict=True)} \
+        == {(warm.order, warm.horizon)}
+    assert scored.size <= 4
     assert c.size * 5 < full.candidates.size
-    # every candidate at the previous horizon but the one longer horizon tried
-    longer = c[c["horizon"] != prev.horizon]
+    # every model at the previous horizon but the one longer horizon tried
+    longer = screened[screened["horizon"] != prev.horizon]
     assert longer.size <= 1
     assert np.all(longer["horizon"] == round(prev.horizon * WARM_HORIZON_FACTOR))
     assert any(m.startswith("warm:") for m in messages)
     assert not any("falling back" in m for m in messages)
+
+
+def test_warm_screen_is_the_held_out_prediction_error(case):
+    """The screen of the chosen model, recomputed by the public prediction_error on the
+    record (the training part warms the predictor up), and the chosen model the best
+    screened one."""
+    _, records, _, _, warm, _ = case
+    c = warm.candidates
+    screened = c[np.isnan(c["fudge"])]
+    start = N - int(round(0.3 * N))
+    mine = screened[(screened["order"] == warm.order) & (screened["horizon"] == warm.horizon)]
+    again = lq.identify.prediction_error(warm.pol_model, records[1], steps=2, start=start)
+    np.testing.assert_allclose(mine["prediction_error"], [np.sum(again)], rtol=1e-10)
+    assert mine["prediction_error"][0] == np.min(screened["prediction_error"])
+    # the scored rows carry their model's screen
+    scored = c[~np.isnan(c["fudge"])]
+    np.testing.assert_array_equal(scored["prediction_error"], mine["prediction_error"][0])
 
 
 def test_warm_fudge_is_the_minimum_of_a_fine_scan(case):
@@ -101,17 +124,18 @@ def test_warm_walk_skips_the_upper_neighbour_when_the_lower_one_wins(case, order
     des = design(records[1], fs=FS, delay=2,
                  previous={"order": order, "horizon": prev.horizon, "fudge": prev.fudge})
     c = des.candidates
-    at_prev = c[np.isclose(c["fudge"], prev.fudge) & (c["horizon"] == prev.horizon)]
+    at_prev = c[np.isnan(c["fudge"]) & (c["horizon"] == prev.horizon)]
     lower, _, upper = _neighbour_orders(order)
-    score = {int(o): float(s) for o, s in zip(at_prev["order"], at_prev["score"], strict=True)}
-    if score[lower] < score[order]:
+    screen = {int(o): float(s)
+              for o, s in zip(at_prev["order"], at_prev["prediction_error"], strict=True)}
+    if screen[lower] < screen[order]:
         # the walk went down: the upper neighbour was never fitted
-        assert upper not in score and des.order <= lower
+        assert upper not in screen and des.order <= lower
     else:
-        assert upper in score
+        assert upper in screen
     # both branches taken: an order far above the plateau and two lines' needs (a few
     # states each) walks down, one far below them up
-    assert (score[lower] < score[order]) == (order == 40)
+    assert (screen[lower] < screen[order]) == (order == 40)
 
 
 def test_previous_as_a_mapping_gives_the_same_design(case):
@@ -131,7 +155,7 @@ def test_previous_without_horizon_uses_the_default(case):
     # lq.identify.default_horizon at every order tried (30 at these small orders), but the
     # one longer horizon tried at the best of them
     n_train = N - int(round(0.3 * N))
-    c = des.candidates
+    c = des.candidates[np.isnan(des.candidates["fudge"])]
     default = np.array([lq.identify.default_horizon(int(o), 1, n_train) for o in c["order"]])
     other = c["horizon"] != default
     assert np.sum(other) <= 1

@@ -48,15 +48,20 @@ Pipeline
        the LQG's horizon) and kept if it scores better.
     5. Warm start (``previous=``: an earlier :class:`Design`, or the order, horizon and
        fudge of a controller file's header). Stage 4 is replaced by a search of the
-       previous design's neighbourhood: the previous order and its two neighbours
-       (:func:`_neighbour_orders`, about a factor 1.25 each side) at the previous horizon
-       and fudge (the lower neighbour first: when it beats the previous order the upper
-       one is not fitted), continued one step at a time while an end of that range is the
-       best
-       (at most :data:`WARM_MAX_STEPS` more orders); for subspace, the horizon
+       previous design's neighbourhood, whose models are first compared by a screen:
+       the held-out ``delay``-step prediction error of the POL model
+       (:func:`lqgdesign.identify.prediction_error` from the end of the training part),
+       which is the loop's residual of an ideal predictive controller plus the noise, and
+       needs neither the noise removal nor a controller. Screened: the previous order and
+       its two neighbours (:func:`_neighbour_orders`, about a factor 1.25 each side) at the
+       previous horizon (the lower neighbour first: when it beats the previous order the
+       upper one is not fitted), continued one step at a time while an end of that range is
+       the best (at most :data:`WARM_MAX_STEPS` more orders); for subspace, the horizon
        :data:`WARM_HORIZON_FACTOR` times longer at the best order (a previous horizon
-       chosen on a record where a slow line mattered less can be too short); then the
-       fudge at the best order and horizon: the held-out score ``J`` at
+       chosen on a record where a slow line mattered less can be too short; its projection
+       keeps only that order's leading singular vectors). The best screened model alone is
+       denoised and scored (the next best when it cannot be), at the previous fudge; then
+       the fudge: the held-out score ``J`` at
        ``x = log10(fudge)`` is unimodal and smooth near its minimum, so the parabola
        through ``J(c - d), J(c), J(c + d)`` (``c`` the previous fudge, ``d =``
        :data:`WARM_FUDGE_STEP`) gives its vertex
@@ -90,7 +95,7 @@ from .. import _validate as v
 from ..analysis import og_bound, replay_variance
 from ..controllers import lqg
 from ..errors import LqgDesignError, RiccatiError
-from ..identify import ar, default_horizon, noise_variance, remove_noise
+from ..identify import ar, default_horizon, noise_variance, prediction_error, remove_noise
 from ..identify import refine as refine_model
 from ..identify._denoise import _remove_noise
 from ..identify._outliers import _repair_record
@@ -156,7 +161,7 @@ WARM_ORDER_FACTOR = 1.25
 CANDIDATE_DTYPE = np.dtype([("order", "i8"), ("horizon", "i8"), ("n_states", "i8"),
                             ("fudge", "f8"),
                             ("score", "f8"), ("fit_time", "f8"), ("stage", "U8"),
-                            ("noise_removed", "f8")])
+                            ("noise_removed", "f8"), ("prediction_error", "f8")])
 
 #: identification methods :func:`design` can use
 DESIGN_METHODS = ("subspace", "ar")
@@ -196,8 +201,11 @@ class Design:
         Every candidate (dtype :data:`CANDIDATE_DTYPE`): order, horizon (0 for
         AR), n_states, fudge, score (summed over modes), fit time of the model
         (s), stage ("horizon", "coarse", "fine", "brent", "refined"; "warm" for the
-        neighbourhood of a warm start, ``previous=``) and the fraction of ``noise_var``
-        removed from the model.
+        neighbourhood of a warm start, ``previous=``), the fraction of ``noise_var``
+        removed from the model, and the held-out ``delay``-step prediction error of the
+        POL model summed over modes (the warm start's screen: NaN where not computed).
+        A warm start's screened model that was not scored has a row of NaN fudge, score
+        and noise fraction.
     method : str
         Identification method.
     refined : bool
@@ -492,43 +500,51 @@ def _full_search(search, coarse_orders, coarse_fudges, default_orders, fine, m):
 def _warm_search(search, order, horizon, fudge) -> bool:
     """Step 5 of the module docstring around ``order`` (at ``horizon``, None for each order's
     default) and ``fudge``; False when no candidate could be built."""
-    tried = {}
     search.exclude_margin = WARM_EXCLUDE_MARGIN
+    screened = {}             # (order, horizon) -> held-out prediction error
 
-    def at(o):
-        if o not in tried:
-            tried[o] = search.score(o, horizon, fudge, "warm")
+    def at(o, h, alone=False):
+        key = (o, search.horizon(o, h))
+        if key not in screened:
+            screened[key] = search.screen(o, h, "warm", alone)
+
+    def best():
+        return min(screened, key=screened.get)
 
     ring = _neighbour_orders(order)
     # the lower neighbour first (the cheaper fit): when it beats the previous order the walk
     # goes down, and the upper neighbour is not fitted
     for o in sorted(ring, key=lambda o: (o != order, o > order)):
-        if o > order and search.best is not None and search.best.order < order:
+        if o > order and np.isfinite(screened[best()]) and best()[0] < order:
             break
-        at(o)
-    if search.best is None:
-        search.exclude_margin = None
-        return False
+        at(o, horizon)
     for _ in range(WARM_MAX_STEPS):
         # the best at an end of the orders tried: the process may have gained or lost
         # a component, so take one more step that way
-        lo, hi, b = min(tried), max(tried), search.best.order
-        step = (_neighbour_orders(hi)[-1] if b == hi
-                else _neighbour_orders(lo)[0] if b == lo else None)
-        if step is None or step in tried:
+        orders = sorted(o for o, _ in screened)
+        b = best()[0]
+        step = (_neighbour_orders(orders[-1])[-1] if b == orders[-1]
+                else _neighbour_orders(orders[0])[0] if b == orders[0] else None)
+        if step is None or step in orders or not np.isfinite(screened[best()]):
             break
-        at(step)
-    search.say(f"warm: orders {sorted(tried)} at fudge {fudge:.3g}, best so far "
-               f"{search.best_text()}")
-    if search.method == "subspace":
+        at(step, horizon)
+    search.say(f"warm: orders {sorted(o for o, _ in screened)} screened, best order "
+               f"{best()[0]}")
+    if search.method == "subspace" and np.isfinite(screened[best()]):
         # a longer past at the best order (the previous horizon may have been chosen on a
         # record where the slowest line mattered less)
-        b = search.best
-        h = int(round(b.horizon * WARM_HORIZON_FACTOR))
-        if search.horizon(b.order, h) != b.horizon:
-            search.score(b.order, h, b.fudge, "warm")
-            search.say(f"warm: horizon {search.horizon(b.order, h)} at order {b.order}, best so "
-                       f"far {search.best_text()}")
+        o, h = best()
+        at(o, int(round(h * WARM_HORIZON_FACTOR)), alone=True)
+        search.say(f"warm: horizon {search.horizon(o, int(round(h * WARM_HORIZON_FACTOR)))} "
+                   f"at order {o}, best horizon {best()[1]}")
+    # the model of the best screen scored (the next best when its noise removal or its
+    # controller fails)
+    for key in sorted((k for k in screened if np.isfinite(screened[k])), key=screened.get):
+        if np.isfinite(search.score(*key, fudge, "warm")):
+            break
+    if search.best is None:
+        search.exclude_margin = None
+        return False
     _warm_fudge(search, search.best.order, search.best.horizon)
     search.say(f"warm fudge search: best {search.best_text()}")
     return True
@@ -689,8 +705,10 @@ class _Search:
         self.data, self.n_train = data, n_train
         self.train = data[:n_train]
         self.fs, self.loop, self.nv, self.method, self.say = fs, loop, nv, method, say
-        self.models = {}          # (order, horizon or None) -> _Fit or None
-        self.projections = {}     # subspace horizon -> its projection (identify._subspace)
+        self.identified = {}      # (order, horizon) -> (POL model, seconds) or None
+        self.models = {}          # (order, horizon) -> _Fit or None
+        self.screens = {}         # (order, horizon) -> held-out prediction error
+        self.projections = {}     # subspace horizon -> (projection, leading vectors or None)
         self.rows = []
         self.best = None
         self.last_error = None
@@ -726,45 +744,94 @@ class _Search:
         # subspace needs horizon >= ceil(order / m) + 1 and n >= 20 horizon m + 2 horizon - 1
         return math.ceil(order / m) + 1, (n + 1) // (2 * (10 * m + 1))
 
+    def identify(self, order, horizon=None, alone=False):
+        """``(model_p, seconds)``: the POL model of ``(order, horizon)`` fitted on the training
+        part, cached; None when it cannot be built (the error kept in ``last_error``).
+        ``alone``: see :meth:`_subspace`."""
+        horizon = self.horizon(order, horizon)
+        key = (order, horizon)
+        if key not in self.identified:
+            t0 = time.perf_counter()
+            try:
+                with warnings.catch_warnings():
+                    # stability corrections at high orders are expected in a search; the
+                    # held-out score judges the corrected model
+                    warnings.simplefilter("ignore")
+                    result = (self._subspace(order, horizon, alone)
+                              if self.method == "subspace"
+                              else ar(self.train, order, fs=self.fs))
+                self.identified[key] = (result.model, time.perf_counter() - t0)
+            except (LqgDesignError, np.linalg.LinAlgError) as exc:
+                self.last_error = str(exc)
+                self.identified[key] = None
+        return self.identified[key]
+
     def fit(self, order, horizon=None):
+        """The :class:`_Fit` of ``(order, horizon)``: the POL model and its disturbance model
+        (the noise removed), cached; None when either cannot be built."""
         horizon = self.horizon(order, horizon)
         key = (order, horizon)
         if key in self.models:
             return self.models[key]
-        t0 = time.perf_counter()
-        try:
-            with warnings.catch_warnings():
-                # stability corrections at high orders are expected in a search; the
-                # held-out score judges the corrected model
-                warnings.simplefilter("ignore")
-                if self.method == "subspace":
-                    result = self._subspace(order, horizon)
-                else:
-                    result = ar(self.train, order, fs=self.fs)
-                info = _remove_noise(result.model, self.nv, self.exclude_margin)
-            entry = _Fit(result.model, info.model, np.array(info.noise_var), horizon,
-                         time.perf_counter() - t0)
-        except (LqgDesignError, np.linalg.LinAlgError) as exc:
-            self.last_error = str(exc)
-            entry = None
+        raw, entry = self.identify(order, horizon), None
+        if raw is not None:
+            t0 = time.perf_counter()
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    info = _remove_noise(raw[0], self.nv, self.exclude_margin)
+                entry = _Fit(raw[0], info.model, np.array(info.noise_var), horizon,
+                             raw[1] + time.perf_counter() - t0)
+            except (LqgDesignError, np.linalg.LinAlgError) as exc:
+                self.last_error = str(exc)
         self.models[key] = entry
         return entry
 
-    def _subspace(self, order, horizon):
+    def screen(self, order, horizon, stage, alone=False) -> float:
+        """The held-out ``delay``-step prediction error of the POL model of ``(order,
+        horizon)`` (:func:`lqgdesign.identify.prediction_error` from the end of the training
+        part), summed over modes, cached; inf when the model cannot be built. ``alone``:
+        see :meth:`_subspace`."""
+        horizon = self.horizon(order, horizon)
+        key = (order, horizon)
+        if key in self.screens:
+            return self.screens[key]
+        raw, value, n_states, seconds = self.identify(order, horizon, alone), np.inf, 0, np.nan
+        if raw is not None:
+            model, seconds = raw
+            n_states = model.n_states
+            try:
+                value = float(np.sum(prediction_error(model, self.data, steps=self.loop.delay,
+                                                      start=self.n_train)))
+            except (LqgDesignError, np.linalg.LinAlgError) as exc:
+                self.last_error = str(exc)
+            if not np.isfinite(value):
+                value = np.inf
+        self.screens[key] = value
+        self.rows.append((order, horizon, n_states, np.nan, np.nan, seconds, stage, np.nan,
+                          value))
+        return value
+
+    def _subspace(self, order, horizon, alone=False):
         """:func:`lqgdesign.identify.subspace` of the training part, with the projection
         (Hankel covariance, its Cholesky factor and the weighted SVD) computed once per
         horizon and shared by every order fitted at it: the same result, by the same
-        steps."""
+        steps. ``alone``: no other order is expected at this horizon, so a new projection
+        keeps only the ``order`` leading singular vectors (computed again in full if a
+        larger order comes after all)."""
         y, _, i = _subspace_check(self.train, self.fs, horizon, order)
-        if i not in self.projections:
-            self.projections[i] = _subspace_projection(y, i, "cva")
-        return _subspace_estimate(y, self.fs, order, i, "cva", MAX_RADIUS, self.projections[i])
+        projection, top = self.projections.get(i, (None, None))
+        if projection is None or (top is not None and order > top):
+            top = order if alone and projection is None else None
+            projection = _subspace_projection(y, i, "cva", top)
+            self.projections[i] = (projection, top)
+        return _subspace_estimate(y, self.fs, order, i, "cva", MAX_RADIUS, projection)
 
     def score(self, order, horizon, fudge, stage, entry=None, refined=False) -> float:
         entry = entry or self.fit(order, horizon)
         if entry is None:
             self.rows.append((order, self.horizon(order, horizon), 0, fudge, np.inf, np.nan,
-                              stage, np.nan))
+                              stage, np.nan, np.nan))
             return np.inf
         try:
             ctrl = lqg(entry.model_d, self.loop, entry.noise_used, fudge=fudge)
@@ -776,7 +843,9 @@ class _Search:
         if not np.isfinite(s):
             s = np.inf
         self.rows.append((order, entry.horizon, entry.model_d.n_states, fudge, s, entry.time,
-                          stage, float(np.min(entry.noise_used / self.nv))))
+                          stage, float(np.min(entry.noise_used / self.nv)),
+                          np.nan if refined else self.screens.get((order, entry.horizon),
+                                                                   np.nan)))
         if np.isfinite(s) and (self.best is None or s < self.best.score):
             self.best = _Candidate(order, entry.horizon, float(fudge), s, var, ctrl,
                                    entry.model_d, entry.model_p, entry.noise_used, refined)
@@ -794,7 +863,7 @@ class _Search:
         """
         if self.fit(order, horizon) is None:
             self.rows.append((order, self.horizon(order, horizon), 0, np.nan, np.inf, np.nan,
-                              stage, np.nan))
+                              stage, np.nan, np.nan))
             return
         grid = [float(f) for f in fudges]
         ref = self.best.fudge if self.best is not None else 1.0
