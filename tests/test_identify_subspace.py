@@ -14,6 +14,7 @@ from lqgdesign.identify import (
     subspace,
     subspace_singular_values,
 )
+from lqgdesign.identify._subspace import _lq
 
 FS = 500.0
 N = 15_000
@@ -239,3 +240,24 @@ def test_nan_and_constant():
         subspace_singular_values(np.ones(3000), 0, fs=FS)
     with pytest.raises(LqgDesignError, match="shape"):
         subspace(np.zeros((3000, 2, 1)), 4, fs=FS)
+
+
+@pytest.mark.parametrize("m", [1, 2])
+def test_projection_blocks_are_those_of_the_lq_factorisation(m):
+    """The blocks of L the identification uses (all of L_11 and L_21, the first block column
+    of L_22) and the future covariance's factor, from the Hankel Gram, against the LQ
+    factorisation of the Hankel matrix itself (QR of its transpose)."""
+    gen = np.random.default_rng(m)
+    y = np.cumsum(gen.standard_normal((3000, m)), axis=0) * 0.05 + gen.standard_normal((3000, m))
+    y -= y.mean(axis=0)
+    i = 25
+    j = y.shape[0] - 2 * i + 1
+    H = np.hstack([y[s:s + j] for s in range(2 * i)]) / np.sqrt(j)   # (j, 2 i m)
+    R = np.linalg.qr(H, mode="r")
+    L_ref = (np.where(np.diag(R) < 0, -1.0, 1.0)[:, None] * R).T
+    L, Lf = _lq(y, i)
+    im = i * m
+    scale = np.max(np.abs(L_ref))
+    np.testing.assert_allclose(L[:, :im + m], L_ref[:, :im + m], rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(Lf @ Lf.T, L_ref[im:] @ L_ref[im:].T, rtol=0,
+                               atol=1e-12 * scale**2)

@@ -74,6 +74,7 @@ from scipy import sparse
 from scipy.sparse import linalg as splinalg
 
 from .. import _validate as v
+from .._linalg import lagged_gram
 from ..errors import LqgDesignError, OutlierWarning
 
 __all__ = ["OUTLIER_AR_ORDER", "OUTLIER_BLOCK", "OUTLIER_MAX_BURST", "OUTLIER_MAX_FRACTION",
@@ -442,20 +443,29 @@ def _ar_filter(y: np.ndarray, bad: np.ndarray) -> np.ndarray:
     p = max(1, min(OUTLIER_AR_ORDER, y.size // 16))
     # windows y_r .. y_{r+p} (evenly thinned to at most _FIT_WINDOWS: the coefficients
     # need no more), forward and backward equations
-    clean = np.flatnonzero(~np.lib.stride_tricks.sliding_window_view(bad, p + 1).any(axis=1))
-    clean = clean[np.linspace(0, clean.size - 1, min(clean.size, _FIT_WINDOWS)).astype(int)]
-    win = y[clean[:, None] + np.arange(p + 1)]
+    n_win = y.size - p
+    if n_win <= _FIT_WINDOWS and not bad.any():
+        clean = np.arange(n_win)
+        W = lagged_gram(y[:, None], p + 1)           # every window, without copying them
+    else:
+        clean = np.flatnonzero(~np.lib.stride_tricks.sliding_window_view(bad, p + 1)
+                               .any(axis=1))
+        clean = clean[np.linspace(0, clean.size - 1, min(clean.size, _FIT_WINDOWS)).astype(int)]
+        W = None
     # forward equations: win[:, p] from win[:, p-1..0]; backward: win[:, 0] from win[:, 1..p]
     past = slice(p - 1, None, -1)
     # the normal equations when they are well conditioned (cond < 1e8: the coefficients
     # within ~1e-8 of least squares', five times faster, which counts over thousands of
     # modes), both directions' from the one Gram matrix of the windows; else least squares
     # by SVD
-    W = win.T @ win
+    if W is None:
+        win = y[clean[:, None] + np.arange(p + 1)]
+        W = win.T @ win
     gram = W[past, past] + W[1:, 1:]
     if np.linalg.cond(gram) < 1e8:
         coef = sla.solve(gram, W[past, p] + W[1:, 0], assume_a="pos", check_finite=False)
     else:
+        win = y[clean[:, None] + np.arange(p + 1)]
         lhs = np.vstack([win[:, past], win[:, 1:]])
         rhs = np.concatenate([win[:, p], win[:, 0]])
         coef = sla.lstsq(lhs, rhs, cond=np.finfo(float).eps * max(lhs.shape),

@@ -62,9 +62,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 from numpy.lib.stride_tricks import sliding_window_view
-from scipy import signal
 
 from .. import _validate as v
+from .._linalg import lagged_gram
 from ..errors import LqgDesignError, RiccatiError
 from ..models import DisturbanceModel, InnovationForm
 from ..riccati import solve_filter_riccati
@@ -175,23 +175,37 @@ def _check(pol, fs, horizon, order=None, weighting="cva"):
 
 
 def _lq(y, i):
-    """Lower-triangular ``L`` of ``[Y_p; Y_f] / sqrt(j) = L Q^T``, shape (2 i m, 2 i m), and
-    the Cholesky factor ``L_f`` of the future rows' covariance ``Y_f Y_f^T / j = L_22 L_22^T +
-    L_21 L_21^T`` (None on the QR route: see :func:`_weighted_svd`).
+    """The blocks of the lower-triangular ``L`` of ``[Y_p; Y_f] / sqrt(j) = L Q^T`` that
+    steps 2 to 4 use, in an array of shape (2 i m, 2 i m), and the Cholesky factor ``L_f``
+    of the future rows' covariance ``Y_f Y_f^T / j = L_21 L_21^T + L_22 L_22^T`` (None on
+    the QR route: see :func:`_weighted_svd`).
 
-    ``L`` is the Cholesky factor of the sample covariance ``G / j`` of the Hankel rows
+    ``L`` is the Cholesky factor of the sample covariance ``S = G / j`` of the Hankel rows
     (the same ``L`` as the LQ factorisation, in exact arithmetic), with ``G = H^T H`` formed
     by :func:`_hankel_gram` in ``O(j i m^2 + i^2 m^2)`` operations instead of the
-    ``O(j i^2 m^2)`` of the product; ``L_f`` is that of its future block. Squaring the
-    condition number is harmless here, since POL data always hold white measurement noise,
-    which bounds it by (signal power / noise floor); if the factorisation fails nonetheless
-    the QR route is taken.
+    ``O(j i^2 m^2)`` of the product. Of ``L_22`` only its first block column is computed
+    (the rest of that block is left zero: no step uses it), from the Schur complement
+    ``S_ff - L_21 L_21^T``: ``L_11 = chol(S_pp)``, ``L_21 = S_fp L_11^{-T}``, half the work
+    of the whole factorisation. Squaring the condition number is harmless here, since POL
+    data always hold white measurement noise, which bounds it by (signal power / noise
+    floor); if a factorisation fails nonetheless the QR route is taken, which gives all of
+    ``L``.
     """
     n_steps, m = y.shape
     j = n_steps - 2 * i + 1
+    im = i * m
     try:
         cov = _hankel_gram(y, i) / j
-        return np.linalg.cholesky(cov), np.linalg.cholesky(cov[i * m:, i * m:])
+        L = np.zeros_like(cov)
+        L[:im, :im] = L11 = np.linalg.cholesky(cov[:im, :im])
+        L[im:, :im] = L21 = sla.solve_triangular(L11, cov[:im, im:], lower=True,
+                                                 check_finite=False).T
+        # the first block column of L_22: that of the Cholesky factor of the Schur complement
+        col = cov[im:, im:im + m] - L21 @ L21[:m].T
+        top = np.linalg.cholesky(col[:m])
+        L[im:, im:im + m] = sla.solve_triangular(top, col.T, lower=True,
+                                                 check_finite=False).T
+        return L, np.linalg.cholesky(cov[im:, im:])
     except np.linalg.LinAlgError:
         H = sliding_window_view(y, 2 * i, axis=0)          # (j, m, 2i): H[t, :, s] = y_{t+s}
         H = H.transpose(0, 2, 1).reshape(j, 2 * i * m)     # row t: [y_t, .., y_{t+2i-1}]
@@ -202,33 +216,9 @@ def _lq(y, i):
 
 def _hankel_gram(y, i):
     """``G = H^T H`` of the block Hankel matrix ``H`` whose row ``t`` is
-    ``[y_t, .., y_{t+2i-1}]`` (``j = n_steps - 2 i + 1`` rows), shape (2 i m, 2 i m).
-
-    Block ``(s, u)`` is ``G_su = sum_{t=0}^{j-1} y_{t+s} y_{t+u}^T``: a window of ``j``
-    samples shifted by one from block ``(s - 1, u - 1)``, so
-    ``G_su = G_{s-1,u-1} + y_{s-1+j} y_{u-1+j}^T - y_{s-1} y_{u-1}^T``. The first block row is
-    ``2 i`` products of ``y_0 .. y_{j-1}`` with its shifted windows; the others follow by that
-    recursion (rounding grows like ``s`` ulps of ``max |y|^2``, far below the
-    ``j`` times larger entries).
-    """
-    n_steps, m = y.shape
-    n2 = 2 * i
-    j = n_steps - n2 + 1
-    G = np.empty((n2, m, n2, m))
-    # the first block row, G_0u[a, b] = sum_t y_t[a] y_{t+u}[b] for the 2 i lags u at once:
-    # scipy's cross-correlation (by FFT at these lengths, rounding ~1e-16 of max |G|; the
-    # Hankel matrix itself, j x 2 i m, is never formed)
-    for a in range(m):
-        for b in range(m):
-            G[0, a, :, b] = signal.correlate(y[:, b], y[:j, a], mode="valid")
-    z_in = y[j:j + n2 - 1].reshape(-1)               # samples entering the window
-    z_out = y[:n2 - 1].reshape(-1)                   # samples leaving it
-    D = (np.outer(z_in, z_in) - np.outer(z_out, z_out)).reshape(n2 - 1, m, n2 - 1, m)
-    for s in range(1, n2):
-        G[s, :, 1:] = G[s - 1, :, :-1] + D[s - 1]
-        G[s, :, 0] = G[0, :, s].T
-    G = G.reshape(n2 * m, n2 * m)
-    return (G + G.T) / 2
+    ``[y_t, .., y_{t+2i-1}]`` (``j = n_steps - 2 i + 1`` rows), shape (2 i m, 2 i m):
+    :func:`lqgdesign._linalg.lagged_gram` with ``2 i`` lags."""
+    return lagged_gram(y, 2 * i)
 
 
 def _weighted_svd(L, Lf, i, m, weighting, top=None):
