@@ -1,5 +1,7 @@
 """Tests of lqgdesign.tune.design (one-call automatic LQG design)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -133,6 +135,15 @@ def test_design_fields_are_consistent(designs):
     assert np.any(d.candidates["stage"] == "brent")
     text = d.summary()
     assert f"order {d.order}" in text and f"{d.fudge:.4g}" in text
+    # the stable og interval, computed when first read: the margins of the controller
+    mg = lq.analysis.margins(d.controller, d.loop)[0]
+    assert d.stable_range == pytest.approx(mg.og_range, rel=1e-12)
+    assert d.stable_range[0] < 1.0 < d.stable_range[1]
+    # a copy with another controller does not carry the interval over
+    other = dataclasses.replace(d, controller=lq.integrator(0.3, fs=FS))
+    assert other.stable_range == pytest.approx(
+        lq.analysis.margins(other.controller, d.loop)[0].og_range, rel=1e-12)
+    assert other.stable_range != d.stable_range
 
 
 def test_predicted_variance_is_the_held_out_replay_score():

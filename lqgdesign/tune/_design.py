@@ -106,7 +106,7 @@ from ..identify._subspace import _projection as _subspace_projection
 from ..loop import Loop
 from ..models import DisturbanceModel
 from ..telemetry import Telemetry
-from ._robust import check_og_range, margin_range, robust_lqg
+from ._robust import check_og_range, margin_range, robust_lqg, stable_og_range
 
 __all__ = ["CANDIDATE_DTYPE", "COARSE_FUDGES", "COARSE_ORDERS", "DESIGN_HOLDOUT",
            "DESIGN_METHODS", "DESIGN_MIN_STEPS", "HORIZON_TIMES", "PILOT_ORDER",
@@ -148,12 +148,12 @@ WARM_HORIZON_FACTOR = math.sqrt(2)
 #: warm start: orders tried beyond the previous order's neighbours while the best is at an
 #: end of the orders tried
 WARM_MAX_STEPS = 2
-#: warm start: the noise removal skips a scale that a refined point of its spectrum grid
-#: shows inadmissible by this fraction (remove_noise's own margin is 1e-3): on the design
-#: benchmarks' 1800 trials, 490 failing Riccati solves skipped (two thirds of the noise
-#: removal's time) for 2 scales lost that the solver would have accepted, 1e-3 of the bound
-#: lower instead
-WARM_EXCLUDE_MARGIN = 1e-5
+#: warm start: the noise removal skips every scale above the admissible scale of a refined
+#: point of its spectrum grid by more than rounding (remove_noise's own margin is 1e-3): such
+#: a scale is not admissible (the disturbance spectrum is negative at that point), though
+#: the Riccati solver may accept it to its residual tolerance, or fail slowly near the bound
+#: (a failing solve costs several successful ones)
+WARM_EXCLUDE_MARGIN = 1e-9
 #: warm start: neighbouring orders are about this factor apart (at least one state)
 WARM_ORDER_FACTOR = 1.25
 
@@ -222,7 +222,8 @@ class Design:
         score at each og) to the og-aware bound of the identified model, over
         ``og_range``; NaN for the nominal design.
     stable_range : (float, float)
-        Interval of true og keeping the loop stable (the margins at og = 1). A
+        Interval of true og keeping the loop stable (the margins at og = 1; for a nominal
+        design computed on first access, which the design itself does not need). A
         controller coupling modes has no per-loop margins: NaN for a nominal design,
         and ``og_range`` itself (checked stable on a fine grid) for a robust one.
     outliers : (n_steps, n_modes) bool array or None
@@ -247,8 +248,20 @@ class Design:
     og_range: tuple[float, float] | None = None
     og_model: float = 1.0
     worst_ratio: float = float("nan")
-    stable_range: tuple[float, float] = (float("nan"), float("nan"))
     outliers: np.ndarray | None = None
+    # stable_range once known (not an argument: dataclasses.replace of the controller must
+    # not carry an interval over)
+    _stable: tuple[float, float] | None = dataclasses.field(default=None, init=False,
+                                                            repr=False)
+
+    @property
+    def stable_range(self) -> tuple[float, float]:
+        if self._stable is None:
+            lo, hi = (margin_range(self.controller, self.loop) if self.og_range is None
+                      else stable_og_range(self.controller, self.loop, *self.og_range))
+            # a cache on a frozen instance: the value only depends on its fields
+            object.__setattr__(self, "_stable", (float(lo), float(hi)))
+        return self._stable
 
     def summary(self) -> str:
         """A short human-readable account of the design and the best candidates."""
@@ -433,19 +446,21 @@ def _design(data, *, fs, delay, noise_var, orders, fudges, method, refine, holdo
                                          start=n_train) for g in ogs])
         worst = float(np.max(held / og_bound(b.model_d, loop, nv, ogs)))
         variance = replay_variance(controller, data, loop, nv, start=n_train)
-        stable = rob.stable_range
+        stable = (float(rob.stable_range[0]), float(rob.stable_range[1]))
         say(f"robust over og in {og_range}: worst held-out ratio {worst:.4g}")
     else:
-        stable = margin_range(controller, loop)
+        stable = None         # Design.stable_range computes the margins when asked
     say(f"done in {time.perf_counter() - t_start:.1f} s")
     table = np.array(search.rows, dtype=CANDIDATE_DTYPE)
     table.setflags(write=False)
     for arr in (nv, b.noise_used, variance):
         arr.setflags(write=False)
-    return Design(controller, b.model_d, b.model_p, b.order, b.horizon, fudge, nv,
-                  b.noise_used, variance, loop, table, method, b.refined,
-                  time.perf_counter() - t_start, og_range, og_model, worst,
-                  (float(stable[0]), float(stable[1])))
+    out = Design(controller, b.model_d, b.model_p, b.order, b.horizon, fudge, nv,
+                 b.noise_used, variance, loop, table, method, b.refined,
+                 time.perf_counter() - t_start, og_range, og_model, worst)
+    if stable is not None:
+        object.__setattr__(out, "_stable", stable)   # robust_lqg's, the same interval
+    return out
 
 
 def _full_search(search, coarse_orders, coarse_fudges, default_orders, fine, m):

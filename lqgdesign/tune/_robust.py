@@ -149,7 +149,7 @@ def robust_lqg(model: DisturbanceModel, loop: Loop, noise_var, og_range, *,
     og_check = np.unique(np.concatenate([np.geomspace(lo, hi, CHECK_POINTS), [1.0]]))
     for attempt in ([chosen] + [s[3] for s in starts]):
         ctrl = lqg_from_predictor(attempt)
-        stable = _stable_range(ctrl, loop, lo, hi)
+        stable = stable_og_range(ctrl, loop, lo, hi)
         if stable[0] < lo and stable[1] > hi:
             break
     else:
@@ -189,7 +189,7 @@ def margin_range(ctrl, loop):
     return (float(max(g.og_range[0] for g in mg)), float(min(g.og_range[1] for g in mg)))
 
 
-def _stable_range(ctrl, loop, lo, hi):
+def stable_og_range(ctrl, loop, lo, hi):
     """:func:`margin_range`; for a controller coupling modes, the interval ``(lo, hi)``
     itself if the loop is stable on a fine grid of it, else ``(nan, nan)``."""
     if is_decoupled(ctrl):
