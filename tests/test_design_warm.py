@@ -12,7 +12,9 @@ from lqgdesign.tune._design import (
     WARM_FUDGE_SPAN,
     WARM_HORIZON_FACTOR,
     WARM_MAX_STEPS,
+    WARM_SE_BATCHES,
     _neighbour_orders,
+    _Search,
     previous_from_header,
 )
 
@@ -81,7 +83,7 @@ def test_warm_start_evaluates_few_candidates(case):
 
 def test_warm_screen_is_the_held_out_prediction_error(case):
     """The screen of the chosen model, recomputed by the public prediction_error on the
-    record (the training part warms the predictor up), and the chosen model the best
+    record (the training part warms the predictor up), and the chosen model near the best
     screened one."""
     _, records, _, _, warm, _ = case
     c = warm.candidates
@@ -90,7 +92,11 @@ def test_warm_screen_is_the_held_out_prediction_error(case):
     mine = screened[(screened["order"] == warm.order) & (screened["horizon"] == warm.horizon)]
     again = lq.identify.prediction_error(warm.pol_model, records[1], steps=2, start=start)
     np.testing.assert_allclose(mine["prediction_error"], [np.sum(again)], rtol=1e-10)
-    assert mine["prediction_error"][0] == np.min(screened["prediction_error"])
+    # the preferred order is the lowest within one standard error of the lowest screen (a
+    # fraction of a per cent on 1200 held-out frames), so never above the lowest screen's
+    low = screened[np.argmin(screened["prediction_error"])]
+    assert mine["prediction_error"][0] <= 1.02 * low["prediction_error"]
+    assert warm.order <= low["order"] or warm.horizon != low["horizon"]
     # the scored rows carry their model's screen
     scored = c[~np.isnan(c["fudge"])]
     np.testing.assert_array_equal(scored["prediction_error"], mine["prediction_error"][0])
@@ -119,7 +125,7 @@ def test_warm_fudge_is_the_minimum_of_a_fine_scan(case):
 
 
 @pytest.mark.parametrize("order", [3, 40])
-def test_warm_walk_skips_the_upper_neighbour_when_the_lower_one_wins(case, order):
+def test_warm_walk_skips_the_upper_neighbour_when_the_lower_one_is_preferred(case, order):
     _, records, prev, _, _, _ = case
     des = design(records[1], fs=FS, delay=2,
                  previous={"order": order, "horizon": prev.horizon, "fudge": prev.fudge})
@@ -128,14 +134,48 @@ def test_warm_walk_skips_the_upper_neighbour_when_the_lower_one_wins(case, order
     lower, _, upper = _neighbour_orders(order)
     screen = {int(o): float(s)
               for o, s in zip(at_prev["order"], at_prev["prediction_error"], strict=True)}
-    if screen[lower] < screen[order]:
-        # the walk went down: the upper neighbour was never fitted
-        assert upper not in screen and des.order <= lower
+    if upper not in screen:
+        # the walk went down: the lower neighbour was preferred, not worse than the previous
+        # order by more than a standard error (far below 5 % on 1200 held-out frames)
+        assert screen[lower] < 1.05 * screen[order] and des.order <= lower
     else:
-        assert upper in screen
+        assert screen[lower] > screen[order]
     # both branches taken: an order far above the plateau and two lines' needs (a few
     # states each) walks down, one far below them up
-    assert (screen[lower] < screen[order]) == (order == 40)
+    assert (upper not in screen) == (order == 40)
+
+
+def test_preferred_is_the_lowest_order_within_one_standard_error():
+    """The warm walk's rule on made-up screens: per-frame squared errors of three orders."""
+    gen = np.random.default_rng(3)
+    n_val = 2000
+    base = gen.chisquare(1, n_val)
+    wobble = gen.standard_normal(n_val)
+    wobble -= wobble.mean()               # no effect on the mean, much on its scatter
+    search = _Search(np.zeros((4000, 1)), 2000, FS, lq.Loop(FS, 2), np.ones(1), "subspace",
+                     lambda msg: None)
+
+    def put(key, errors):
+        search.screens[key], search.errors[key] = float(np.mean(errors)), errors
+
+    put((8, 30), base + 0.02 * wobble)
+    put((10, 30), base)
+    put((12, 30), base - 0.05)
+    d = search.errors[(8, 30)] - search.errors[(12, 30)]
+    means = d.reshape(WARM_SE_BATCHES, -1).mean(axis=1)
+    se = np.std(means, ddof=1) / np.sqrt(WARM_SE_BATCHES)
+    assert search.screen_error((8, 30), (12, 30)) == pytest.approx(se, rel=1e-12)
+    assert 1e-4 < se < 1e-3                       # 0.02 / sqrt(2000), about
+    keys = [(8, 30), (10, 30), (12, 30)]
+    # order 12 is lower by 0.05, a hundred standard errors: preferred
+    assert search.preferred(keys) == (12, 30)
+    # lower by 1e-5 only: order 8 is within one standard error of it and preferred; order
+    # 10 differs from it by a constant (a zero standard error): not within
+    put((12, 30), base - 1e-5)
+    assert search.preferred(keys) == (8, 30)
+    search.screens[(8, 30)] = np.inf
+    assert search.preferred(keys) == (12, 30)
+    assert search.preferred([(8, 30)]) is None
 
 
 def test_previous_as_a_mapping_gives_the_same_design(case):

@@ -92,12 +92,18 @@ def prediction_error(model: DisturbanceModel, pol, *, steps: int = 1,
             raise LqgDesignError(f"start must be in [steps - 1, n_steps - 2] = "
                                  f"[{steps - 1}, {y.shape[0] - 2}], got {start}")
     form = predictor_form(model)
-    A, C, K = form.A, form.C, form.K
-    H = C @ np.linalg.matrix_power(A, steps - 1)
-    pred = lsim(A - K @ C, K, H, np.zeros((C.shape[0],) * 2), y)   # pred[k] = p^_{k+s-1}
-    err = y[steps - 1:] - pred[:y.shape[0] - steps + 1]            # err[k]: sample k+s-1
+    err = prediction_errors(form.A, form.C, form.K, y, steps)
     skip = burn_in(form, err.shape[0]) if start is None else start - steps + 1
     return np.mean(err[skip:] ** 2, axis=0)
+
+
+def prediction_errors(A, C, K, y, steps) -> np.ndarray:
+    """The ``steps``-ahead prediction errors of the predictor ``(A, C, K)`` on the centred
+    ``y``, shape (n_steps - steps + 1, n_modes): row ``k`` is ``y_{k+s-1} - C A^{s-1} xh_k``
+    (``xh_0 = 0``)."""
+    H = C @ np.linalg.matrix_power(A, steps - 1)
+    pred = lsim(A - K @ C, K, H, np.zeros((C.shape[0],) * 2), y)   # pred[k] = p^_{k+s-1}
+    return y[steps - 1:] - pred[:y.shape[0] - steps + 1]
 
 
 def count_params(model: DisturbanceModel) -> int:

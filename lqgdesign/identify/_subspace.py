@@ -58,6 +58,7 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg as sla
@@ -345,6 +346,22 @@ def _projection(y, i, weighting, top=None):
 def _estimate(y, fs, order, i, weighting, r, projection) -> SubspaceResult:
     """Steps 3 to 5 of the module docstring, from the ``projection`` of :func:`_projection`
     (the arguments checked by :func:`subspace`)."""
+    pred = _predictor(y, order, i, r, projection)
+    return SubspaceResult(_innovation_model(pred.A, pred.C, pred.K, y, fs), projection[2], i,
+                          weighting, pred.A_raw, pred.correction)
+
+
+class _Predictor(NamedTuple):
+    A: np.ndarray
+    C: np.ndarray
+    K: np.ndarray
+    A_raw: np.ndarray
+    correction: StabilityCorrection
+
+
+def _predictor(y, order, i, r, projection) -> _Predictor:
+    """Steps 3 and 4 of the module docstring: the predictor ``(A, C, K)`` (its innovation
+    covariance is step 5, :func:`_innovation_model`)."""
     L, U, s, Lf = projection
     m = y.shape[1]
     im = i * m
@@ -369,7 +386,7 @@ def _estimate(y, fs, order, i, weighting, r, projection) -> SubspaceResult:
             f"subspace: the least-squares A had spectral radius {corr.rho_raw:.6g} >= {r:g}; "
             f"refitted under a stability constraint (radius {corr.rho:.6g}, relative change "
             f"{corr.relative_change:.3g}); see SubspaceResult.correction",
-            IdentificationWarning, stacklevel=3)
+            IdentificationWarning, stacklevel=4)
 
     # states on the row space of Q: X_i = Gamma_i^+ O_i, X_{i+1} = Gamma_{i-1}^+ O_{i-1}
     Xi = np.hstack([_LeastSquares(gamma).solve(L[im:, :im]), np.zeros((n, m))])
@@ -384,13 +401,17 @@ def _estimate(y, fs, order, i, weighting, r, projection) -> SubspaceResult:
         raise LqgDesignError(
             f"no Kalman gain for the identified model of order {order} ({exc}); "
             "try a lower order or a longer record") from exc
+    return _Predictor(A, C, K, A_raw, corr)
 
-    form = InnovationForm(A, C, K, np.eye(m), fs)
+
+def _innovation_model(A, C, K, y, fs) -> DisturbanceModel:
+    """Step 5 of the module docstring: the model of the predictor ``(A, C, K)`` with the
+    sample covariance of its innovations on ``y`` (after the burn-in)."""
+    form = InnovationForm(A, C, K, np.eye(C.shape[0]), fs)
     innov = _innovations(form, y)
     innov = innov[burn_in(form, innov.shape[0]):]
     cov = innov.T @ innov / innov.shape[0]
-    model = DisturbanceModel.from_innovation(InnovationForm(A, C, K, (cov + cov.T) / 2, fs))
-    return SubspaceResult(model, s, i, weighting, A_raw, corr)
+    return DisturbanceModel.from_innovation(InnovationForm(A, C, K, (cov + cov.T) / 2, fs))
 
 
 

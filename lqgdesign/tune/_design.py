@@ -52,16 +52,23 @@ Pipeline
        the held-out ``delay``-step prediction error of the POL model
        (:func:`lqgdesign.identify.prediction_error` from the end of the training part),
        which is the loop's residual of an ideal predictive controller plus the noise, and
-       needs neither the noise removal nor a controller. Screened: the previous order and
-       its two neighbours (:func:`_neighbour_orders`, about a factor 1.25 each side) at the
-       previous horizon (the lower neighbour first: when it beats the previous order the
-       upper one is not fitted), continued one step at a time while an end of that range is
-       the best (at most :data:`WARM_MAX_STEPS` more orders); for subspace, the horizon
-       :data:`WARM_HORIZON_FACTOR` times longer at the best order (a previous horizon
-       chosen on a record where a slow line mattered less can be too short; its projection
-       keeps only that order's leading singular vectors). The best screened model alone is
-       denoised and scored (the next best when it cannot be), at the previous fudge; then
-       the fudge: the held-out score ``J`` at
+       needs neither the noise removal nor a controller. Orders are compared with a
+       preference for the smaller model (the one-standard-error rule of cross-validation:
+       L. Breiman et al., *Classification and Regression Trees*, 1984, sec. 3.4.3): the
+       order preferred among those screened is the lowest whose screen is within one
+       standard error of the lowest screen (the error of the difference of the two mean
+       squared errors, from :data:`WARM_SE_BATCHES` batch means of the per-frame
+       difference), so that a walk does not stop on a larger model that is better by noise
+       only. Screened: the previous order and its two neighbours
+       (:func:`_neighbour_orders`, about a factor 1.25 each side) at the previous horizon
+       (the lower neighbour first: when it is preferred to the previous order the upper one
+       is not fitted), continued one step at a time while the preferred order is at an end
+       of the orders tried (at most :data:`WARM_MAX_STEPS` more); for subspace, the horizon
+       :data:`WARM_HORIZON_FACTOR` times longer at the preferred order, kept when its
+       screen is lower (a previous horizon chosen on a record where a slow line mattered
+       less can be too short; its projection keeps only that order's leading singular
+       vectors). The chosen model alone is denoised and scored (the next best screened when
+       it cannot be), at the previous fudge; then the fudge: the held-out score ``J`` at
        ``x = log10(fudge)`` is unimodal and smooth near its minimum, so the parabola
        through ``J(c - d), J(c), J(c + d)`` (``c`` the previous fudge, ``d =``
        :data:`WARM_FUDGE_STEP`) gives its vertex
@@ -95,13 +102,16 @@ from .. import _validate as v
 from ..analysis import og_bound, replay_variance
 from ..controllers import lqg
 from ..errors import LqgDesignError, RiccatiError
-from ..identify import ar, default_horizon, noise_variance, prediction_error, remove_noise
+from ..identify import ar, default_horizon, noise_variance, remove_noise
 from ..identify import refine as refine_model
 from ..identify._denoise import _remove_noise
+from ..identify._diagnostics import prediction_errors
 from ..identify._outliers import _repair_record
+from ..identify._predictor import predictor_form
 from ..identify._stabilize import MAX_RADIUS
 from ..identify._subspace import _check as _subspace_check
-from ..identify._subspace import _estimate as _subspace_estimate
+from ..identify._subspace import _innovation_model as _subspace_model
+from ..identify._subspace import _predictor as _subspace_predictor
 from ..identify._subspace import _projection as _subspace_projection
 from ..loop import Loop
 from ..models import DisturbanceModel
@@ -110,9 +120,9 @@ from ._robust import check_og_range, margin_range, robust_lqg, stable_og_range
 
 __all__ = ["CANDIDATE_DTYPE", "COARSE_FUDGES", "COARSE_ORDERS", "DESIGN_HOLDOUT",
            "DESIGN_METHODS", "DESIGN_MIN_STEPS", "HORIZON_TIMES", "PILOT_ORDER",
-           "ROBUST_SCORE_POINTS", "WARM_EXCLUDE_MARGIN", "WARM_FUDGE_GAIN", "WARM_FUDGE_SPAN",
-           "WARM_FUDGE_STEP", "WARM_HORIZON_FACTOR",
-           "WARM_MAX_STEPS", "Design", "design",
+           "ROBUST_SCORE_POINTS", "WARM_EXCLUDE_MARGIN", "WARM_FUDGE_GAIN", "WARM_FUDGE_ROUNDS",
+           "WARM_FUDGE_SPAN", "WARM_FUDGE_STEP", "WARM_HORIZON_FACTOR",
+           "WARM_MAX_STEPS", "WARM_SE_BATCHES", "Design", "design",
            "previous_from_header"]
 
 #: default coarse orders (states for one mode)
@@ -156,6 +166,10 @@ WARM_MAX_STEPS = 2
 WARM_EXCLUDE_MARGIN = 1e-9
 #: warm start: neighbouring orders are about this factor apart (at least one state)
 WARM_ORDER_FACTOR = 1.25
+#: warm start: parabola steps of the fudge search at most
+WARM_FUDGE_ROUNDS = 2
+#: warm start: batches of the held-out frames whose means give a screen's standard error
+WARM_SE_BATCHES = 20
 
 #: dtype of :attr:`Design.candidates`
 CANDIDATE_DTYPE = np.dtype([("order", "i8"), ("horizon", "i8"), ("n_states", "i8"),
@@ -516,45 +530,50 @@ def _warm_search(search, order, horizon, fudge) -> bool:
     """Step 5 of the module docstring around ``order`` (at ``horizon``, None for each order's
     default) and ``fudge``; False when no candidate could be built."""
     search.exclude_margin = WARM_EXCLUDE_MARGIN
-    screened = {}             # (order, horizon) -> held-out prediction error
 
-    def at(o, h, alone=False):
+    def at(o, h=horizon, alone=False):
         key = (o, search.horizon(o, h))
-        if key not in screened:
-            screened[key] = search.screen(o, h, "warm", alone)
-
-    def best():
-        return min(screened, key=screened.get)
+        search.screen(*key, "warm", alone)
+        return key
 
     ring = _neighbour_orders(order)
-    # the lower neighbour first (the cheaper fit): when it beats the previous order the walk
-    # goes down, and the upper neighbour is not fitted
-    for o in sorted(ring, key=lambda o: (o != order, o > order)):
-        if o > order and np.isfinite(screened[best()]) and best()[0] < order:
-            break
-        at(o, horizon)
+    keys = [at(order)]
+    # the lower neighbour first (the cheaper fit): when it is preferred to the previous
+    # order the walk goes down, and the upper neighbour is not fitted
+    if ring[0] < order:
+        keys.append(at(ring[0]))
+    choice = search.preferred(keys)
+    if ring[-1] > order and (choice is None or choice[0] == order):
+        keys.append(at(ring[-1]))
     for _ in range(WARM_MAX_STEPS):
-        # the best at an end of the orders tried: the process may have gained or lost
+        # the choice at an end of the orders tried: the process may have gained or lost
         # a component, so take one more step that way
-        orders = sorted(o for o, _ in screened)
-        b = best()[0]
-        step = (_neighbour_orders(orders[-1])[-1] if b == orders[-1]
-                else _neighbour_orders(orders[0])[0] if b == orders[0] else None)
-        if step is None or step in orders or not np.isfinite(screened[best()]):
+        choice, orders = search.preferred(keys), sorted(k[0] for k in keys)
+        if choice is None:
             break
-        at(step, horizon)
-    search.say(f"warm: orders {sorted(o for o, _ in screened)} screened, best order "
-               f"{best()[0]}")
-    if search.method == "subspace" and np.isfinite(screened[best()]):
-        # a longer past at the best order (the previous horizon may have been chosen on a
+        step = (_neighbour_orders(orders[0])[0] if choice[0] == orders[0]
+                else _neighbour_orders(orders[-1])[-1] if choice[0] == orders[-1] else None)
+        if step is None or step in orders:
+            break
+        keys.append(at(step))
+    choice = search.preferred(keys)
+    if choice is None:
+        search.exclude_margin = None
+        return False
+    search.say(f"warm: orders {sorted(k[0] for k in keys)} screened, order {choice[0]} "
+               "preferred")
+    if search.method == "subspace":
+        # a longer past at the chosen order (the previous horizon may have been chosen on a
         # record where the slowest line mattered less)
-        o, h = best()
-        at(o, int(round(h * WARM_HORIZON_FACTOR)), alone=True)
-        search.say(f"warm: horizon {search.horizon(o, int(round(h * WARM_HORIZON_FACTOR)))} "
-                   f"at order {o}, best horizon {best()[1]}")
-    # the model of the best screen scored (the next best when its noise removal or its
+        longer = at(choice[0], int(round(choice[1] * WARM_HORIZON_FACTOR)), alone=True)
+        if search.screens[longer] < search.screens[choice]:
+            choice = longer
+        search.say(f"warm: horizon {longer[1]} at order {choice[0]}, horizon {choice[1]} kept")
+    # the chosen model scored (the next best screened when its noise removal or its
     # controller fails)
-    for key in sorted((k for k in screened if np.isfinite(screened[k])), key=screened.get):
+    rest = sorted((k for k in search.screens if k != choice
+                   and np.isfinite(search.screens[k])), key=search.screens.get)
+    for key in [choice] + rest:
         if np.isfinite(search.score(*key, fudge, "warm")):
             break
     if search.best is None:
@@ -570,26 +589,37 @@ def _warm_fudge(search, order, horizon):
     through the best score so far and the scores :data:`WARM_FUDGE_STEP` decades either
     side, its vertex (within :data:`WARM_FUDGE_SPAN` decades) scored when it is not one of
     the three and predicted lower than their best by :data:`WARM_FUDGE_GAIN`; without a
-    minimum between them, the lower side's end of the span."""
-    s0, c, d = search.best.score, math.log10(search.best.fudge), WARM_FUDGE_STEP
-    sm = search.score(order, horizon, 10.0 ** (c - d), "warm")
-    sp = search.score(order, horizon, 10.0 ** (c + d), "warm")
-    curvature = sp - 2.0 * s0 + sm
-    if not np.all(np.isfinite([sm, sp])):
-        return
-    if curvature > 0:
-        x = c - 0.5 * d * (sp - sm) / curvature
-        x = min(max(x, c - WARM_FUDGE_SPAN), c + WARM_FUDGE_SPAN)
-        # the parabola's value there: when it is not lower than the best of the three by
-        # WARM_FUDGE_GAIN, the replay would not change the choice
-        t = (x - c) / d
-        predicted = s0 + 0.5 * t * (sp - sm) + 0.5 * t * t * curvature
-        if predicted > (1.0 - WARM_FUDGE_GAIN) * min(s0, sm, sp):
+    minimum between them, the lower side's end of the span (both the vertex and the end
+    taken from the best of the three). When the point scored lies outside the three and is
+    the best so far (the minimum may be further out), one more such step through it and its
+    two nearest scored neighbours (at most :data:`WARM_FUDGE_ROUNDS` steps in all)."""
+    c, d = math.log10(search.best.fudge), WARM_FUDGE_STEP
+    scored = {c: search.best.score}
+    for x in (c - d, c + d):
+        scored[x] = search.score(order, horizon, 10.0 ** x, "warm")
+    for _ in range(WARM_FUDGE_ROUNDS):
+        if not np.all(np.isfinite(list(scored.values()))):
             return
-    else:
-        x = c - WARM_FUDGE_SPAN if sm < sp else c + WARM_FUDGE_SPAN
-    if min(abs(x - c), abs(x - c + d), abs(x - c - d)) > FUDGE_XTOL:
-        search.score(order, horizon, 10.0 ** x, "warm")
+        hull = (min(scored), max(scored))
+        centre = min(scored, key=scored.get)
+        near = sorted(sorted(scored, key=lambda x: abs(x - centre))[:3])
+        coef = np.polyfit(near, [scored[x] for x in near], 2)     # through the three
+        if coef[0] > 0:
+            x = min(max(-coef[1] / (2 * coef[0]), centre - WARM_FUDGE_SPAN),
+                    centre + WARM_FUDGE_SPAN)
+            # the parabola's value there: when it is not lower than the best score by
+            # WARM_FUDGE_GAIN, the replay would not change the choice
+            if float(np.polyval(coef, x)) > (1.0 - WARM_FUDGE_GAIN) * scored[centre]:
+                return
+        else:
+            lower_side = scored[near[0]] < scored[near[-1]]
+            x = centre - WARM_FUDGE_SPAN if lower_side else centre + WARM_FUDGE_SPAN
+        if min(abs(x - y) for y in scored) <= FUDGE_XTOL:
+            return
+        scored[x] = search.score(order, horizon, 10.0 ** x, "warm")
+        if not (scored[x] < min(v for y, v in scored.items() if y != x)
+                and not hull[0] <= x <= hull[1]):
+            return
 
 
 def _neighbour_orders(order: int) -> list[int]:
@@ -720,9 +750,11 @@ class _Search:
         self.data, self.n_train = data, n_train
         self.train = data[:n_train]
         self.fs, self.loop, self.nv, self.method, self.say = fs, loop, nv, method, say
+        self.predictors = {}      # (order, horizon) -> ((A, C, K), seconds) or None
         self.identified = {}      # (order, horizon) -> (POL model, seconds) or None
         self.models = {}          # (order, horizon) -> _Fit or None
         self.screens = {}         # (order, horizon) -> held-out prediction error
+        self.errors = {}          # (order, horizon) -> its squared errors, frame by frame
         self.projections = {}     # subspace horizon -> (projection, leading vectors or None)
         self.rows = []
         self.best = None
@@ -759,26 +791,50 @@ class _Search:
         # subspace needs horizon >= ceil(order / m) + 1 and n >= 20 horizon m + 2 horizon - 1
         return math.ceil(order / m) + 1, (n + 1) // (2 * (10 * m + 1))
 
-    def identify(self, order, horizon=None, alone=False):
-        """``(model_p, seconds)``: the POL model of ``(order, horizon)`` fitted on the training
-        part, cached; None when it cannot be built (the error kept in ``last_error``).
-        ``alone``: see :meth:`_subspace`."""
-        horizon = self.horizon(order, horizon)
-        key = (order, horizon)
-        if key not in self.identified:
+    def predictor(self, order, horizon=None, alone=False):
+        """``((A, C, K), seconds)``: the predictor of the POL model of ``(order, horizon)``
+        fitted on the training part (for subspace, steps 1 to 4 of
+        :mod:`lqgdesign.identify._subspace`, without the innovation covariance), cached;
+        None when it cannot be built (the error kept in ``last_error``). ``alone``: see
+        :meth:`_projection`."""
+        key = (order, self.horizon(order, horizon))
+        if key not in self.predictors:
             t0 = time.perf_counter()
             try:
                 with warnings.catch_warnings():
                     # stability corrections at high orders are expected in a search; the
                     # held-out score judges the corrected model
                     warnings.simplefilter("ignore")
-                    result = (self._subspace(order, horizon, alone)
-                              if self.method == "subspace"
-                              else ar(self.train, order, fs=self.fs))
-                self.identified[key] = (result.model, time.perf_counter() - t0)
+                    if self.method == "subspace":
+                        y, _, i = _subspace_check(self.train, self.fs, key[1], order)
+                        pred = _subspace_predictor(y, order, i, MAX_RADIUS,
+                                                   self._projection(y, i, order, alone))
+                        abc = (pred.A, pred.C, pred.K)
+                    else:
+                        model = ar(self.train, order, fs=self.fs).model
+                        form = predictor_form(model)
+                        abc = (form.A, form.C, form.K)
+                        self.identified[key] = (model, time.perf_counter() - t0)
+                self.predictors[key] = (abc, time.perf_counter() - t0)
             except (LqgDesignError, np.linalg.LinAlgError) as exc:
                 self.last_error = str(exc)
+                self.predictors[key] = None
+        return self.predictors[key]
+
+    def identify(self, order, horizon=None):
+        """``(model_p, seconds)``: the POL model of ``(order, horizon)`` fitted on the training
+        part (:func:`lqgdesign.identify.subspace` or :func:`~lqgdesign.identify.ar`: the
+        same result), cached; None when it cannot be built."""
+        key = (order, self.horizon(order, horizon))
+        if key not in self.identified:
+            pred = self.predictor(*key)      # an AR fit leaves its model in identified
+            if pred is None:
                 self.identified[key] = None
+            elif key not in self.identified:
+                t0 = time.perf_counter()
+                y = _subspace_check(self.train, self.fs, key[1], order)[0]
+                self.identified[key] = (_subspace_model(*pred[0], y, self.fs),
+                                        pred[1] + time.perf_counter() - t0)
         return self.identified[key]
 
     def fit(self, order, horizon=None):
@@ -805,42 +861,66 @@ class _Search:
     def screen(self, order, horizon, stage, alone=False) -> float:
         """The held-out ``delay``-step prediction error of the POL model of ``(order,
         horizon)`` (:func:`lqgdesign.identify.prediction_error` from the end of the training
-        part), summed over modes, cached; inf when the model cannot be built. ``alone``:
-        see :meth:`_subspace`."""
+        part), summed over modes, cached; inf when the model cannot be built. It needs the
+        predictor only, not the model's innovation covariance. ``alone``: see
+        :meth:`_projection`."""
         horizon = self.horizon(order, horizon)
         key = (order, horizon)
         if key in self.screens:
             return self.screens[key]
-        raw, value, n_states, seconds = self.identify(order, horizon, alone), np.inf, 0, np.nan
-        if raw is not None:
-            model, seconds = raw
-            n_states = model.n_states
-            try:
-                value = float(np.sum(prediction_error(model, self.data, steps=self.loop.delay,
-                                                      start=self.n_train)))
-            except (LqgDesignError, np.linalg.LinAlgError) as exc:
-                self.last_error = str(exc)
-            if not np.isfinite(value):
+        pred, value, n_states, seconds = self.predictor(order, horizon, alone), np.inf, 0, np.nan
+        if pred is not None:
+            (A, C, K), seconds = pred
+            n_states = A.shape[0]
+            d = self.loop.delay
+            with np.errstate(all="ignore"):
+                err = prediction_errors(A, C, K, self.data, d)[self.n_train - d + 1:]
+                per_frame = np.sum(err**2, axis=1)
+                value = float(np.mean(per_frame))
+            if np.isfinite(value):
+                self.errors[key] = per_frame
+            else:
                 value = np.inf
         self.screens[key] = value
         self.rows.append((order, horizon, n_states, np.nan, np.nan, seconds, stage, np.nan,
                           value))
         return value
 
-    def _subspace(self, order, horizon, alone=False):
-        """:func:`lqgdesign.identify.subspace` of the training part, with the projection
-        (Hankel covariance, its Cholesky factor and the weighted SVD) computed once per
-        horizon and shared by every order fitted at it: the same result, by the same
-        steps. ``alone``: no other order is expected at this horizon, so a new projection
-        keeps only the ``order`` leading singular vectors (computed again in full if a
-        larger order comes after all)."""
-        y, _, i = _subspace_check(self.train, self.fs, horizon, order)
+    def screen_error(self, a, b) -> float:
+        """The standard error of the difference of the screens of ``a`` and ``b`` (keys
+        ``(order, horizon)``): of the mean of the per-frame difference of their squared
+        prediction errors, from :data:`WARM_SE_BATCHES` batch means (robust to the
+        errors' correlation over a few frames)."""
+        if a == b:
+            return 0.0
+        d = self.errors[a] - self.errors[b]
+        k = d.size // WARM_SE_BATCHES
+        means = d[:k * WARM_SE_BATCHES].reshape(WARM_SE_BATCHES, k).mean(axis=1)
+        return float(np.std(means, ddof=1) / math.sqrt(WARM_SE_BATCHES))
+
+    def preferred(self, keys):
+        """Among the screened ``keys``, the lowest order whose screen is within one standard
+        error (:meth:`screen_error`) of the lowest screen; None when none is finite."""
+        finite = [k for k in keys if np.isfinite(self.screens[k])]
+        if not finite:
+            return None
+        low = min(finite, key=self.screens.get)
+        near = [k for k in finite
+                if self.screens[k] <= self.screens[low] + self.screen_error(k, low)]
+        return min(near, key=lambda k: (k[0], self.screens[k]))
+
+    def _projection(self, y, i, order, alone):
+        """The subspace projection of horizon ``i`` (Hankel covariance, its Cholesky factor
+        and the weighted SVD) of the training part ``y``, computed once per horizon and
+        shared by every order fitted at it. ``alone``: no other order is expected at this
+        horizon, so a new projection keeps only the ``order`` leading singular vectors
+        (computed again in full if a larger order comes after all)."""
         projection, top = self.projections.get(i, (None, None))
         if projection is None or (top is not None and order > top):
             top = order if alone and projection is None else None
             projection = _subspace_projection(y, i, "cva", top)
             self.projections[i] = (projection, top)
-        return _subspace_estimate(y, self.fs, order, i, "cva", MAX_RADIUS, projection)
+        return projection
 
     def score(self, order, horizon, fudge, stage, entry=None, refined=False) -> float:
         entry = entry or self.fit(order, horizon)
