@@ -62,8 +62,10 @@ Pipeline
        only. Screened: the previous order and its two neighbours
        (:func:`_neighbour_orders`, about a factor 1.25 each side) at the previous horizon
        (the lower neighbour first: when it is preferred to the previous order the upper one
-       is not fitted), continued one step at a time while the preferred order is at an end
-       of the orders tried (at most :data:`WARM_MAX_STEPS` more); for subspace, the horizon
+       is not fitted); when the preferred order is at an end of those, one step further
+       that way, or, when that end is better than its neighbour by more than a standard
+       error, a jump of :data:`WARM_MAX_STEPS` neighbour spacings, the orders between
+       screened only if the jump's order is not preferred; for subspace, the horizon
        :data:`WARM_HORIZON_FACTOR` times longer at the preferred order, kept when its
        screen is lower (a previous horizon chosen on a record where a slow line mattered
        less can be too short; its projection keeps only that order's leading singular
@@ -120,8 +122,8 @@ from ._robust import check_og_range, margin_range, robust_lqg, stable_og_range
 
 __all__ = ["CANDIDATE_DTYPE", "COARSE_FUDGES", "COARSE_ORDERS", "DESIGN_HOLDOUT",
            "DESIGN_METHODS", "DESIGN_MIN_STEPS", "HORIZON_TIMES", "PILOT_ORDER",
-           "ROBUST_SCORE_POINTS", "WARM_EXCLUDE_MARGIN", "WARM_FUDGE_GAIN", "WARM_FUDGE_ROUNDS",
-           "WARM_FUDGE_SPAN", "WARM_FUDGE_STEP", "WARM_HORIZON_FACTOR",
+           "ROBUST_SCORE_POINTS", "WARM_EXCLUDE_MARGIN", "WARM_FUDGE_GAIN", "WARM_FUDGE_SPAN",
+           "WARM_FUDGE_STEP", "WARM_HORIZON_FACTOR",
            "WARM_MAX_STEPS", "WARM_SE_BATCHES", "Design", "design",
            "previous_from_header"]
 
@@ -155,8 +157,9 @@ WARM_FUDGE_STEP = 0.15
 WARM_FUDGE_GAIN = 1e-4
 #: warm start: the longer horizon tried at the best order, times the previous one
 WARM_HORIZON_FACTOR = math.sqrt(2)
-#: warm start: orders tried beyond the previous order's neighbours while the best is at an
-#: end of the orders tried
+#: warm start: neighbour spacings of the jump beyond the previous order's neighbours when
+#: the order at an end of them is significantly better than the next (the orders between
+#: screened only when the jump's is not preferred); one spacing when only preferred
 WARM_MAX_STEPS = 2
 #: warm start: the noise removal skips every scale above the admissible scale of a refined
 #: point of its spectrum grid by more than rounding (remove_noise's own margin is 1e-3): such
@@ -166,8 +169,6 @@ WARM_MAX_STEPS = 2
 WARM_EXCLUDE_MARGIN = 1e-9
 #: warm start: neighbouring orders are about this factor apart (at least one state)
 WARM_ORDER_FACTOR = 1.25
-#: warm start: parabola steps of the fudge search at most
-WARM_FUDGE_ROUNDS = 2
 #: warm start: batches of the held-out frames whose means give a screen's standard error
 WARM_SE_BATCHES = 20
 
@@ -545,17 +546,28 @@ def _warm_search(search, order, horizon, fudge) -> bool:
     choice = search.preferred(keys)
     if ring[-1] > order and (choice is None or choice[0] == order):
         keys.append(at(ring[-1]))
-    for _ in range(WARM_MAX_STEPS):
-        # the choice at an end of the orders tried: the process may have gained or lost
-        # a component, so take one more step that way
-        choice, orders = search.preferred(keys), sorted(k[0] for k in keys)
-        if choice is None:
-            break
-        step = (_neighbour_orders(orders[0])[0] if choice[0] == orders[0]
-                else _neighbour_orders(orders[-1])[-1] if choice[0] == orders[-1] else None)
-        if step is None or step in orders:
-            break
-        keys.append(at(step))
+    # the choice at an end of the orders screened: the process may have gained or lost a
+    # component, so a step that way; when that end is significantly better than its
+    # neighbour (by more than a standard error, not only preferred as the smaller model), a
+    # jump of WARM_MAX_STEPS neighbour spacings instead, with the orders between screened
+    # only when the jump's order is not preferred
+    choice, orders = search.preferred(keys), sorted(k[0] for k in keys)
+    side = (None if choice is None or len(orders) < 2 else
+            0 if choice[0] == orders[0] else -1 if choice[0] == orders[-1] else None)
+    if side is not None:
+        end, inner = (at(orders[side]), at(orders[1] if side == 0 else orders[-2]))
+        jump = (search.screens[end] + search.screen_error(end, inner)
+                < search.screens[inner])
+        path = [orders[side]]
+        for _ in range(WARM_MAX_STEPS if jump else 1):
+            path.append(_neighbour_orders(path[-1])[side])
+        beyond = [o for o in dict.fromkeys(path[1:]) if o not in orders]   # nearest first
+        if beyond:
+            keys.append(at(beyond[-1]))
+            for o in beyond[:-1]:
+                if search.preferred(keys)[0] == beyond[-1]:
+                    break
+                keys.append(at(o))
     choice = search.preferred(keys)
     if choice is None:
         search.exclude_margin = None
@@ -589,37 +601,26 @@ def _warm_fudge(search, order, horizon):
     through the best score so far and the scores :data:`WARM_FUDGE_STEP` decades either
     side, its vertex (within :data:`WARM_FUDGE_SPAN` decades) scored when it is not one of
     the three and predicted lower than their best by :data:`WARM_FUDGE_GAIN`; without a
-    minimum between them, the lower side's end of the span (both the vertex and the end
-    taken from the best of the three). When the point scored lies outside the three and is
-    the best so far (the minimum may be further out), one more such step through it and its
-    two nearest scored neighbours (at most :data:`WARM_FUDGE_ROUNDS` steps in all)."""
-    c, d = math.log10(search.best.fudge), WARM_FUDGE_STEP
-    scored = {c: search.best.score}
-    for x in (c - d, c + d):
-        scored[x] = search.score(order, horizon, 10.0 ** x, "warm")
-    for _ in range(WARM_FUDGE_ROUNDS):
-        if not np.all(np.isfinite(list(scored.values()))):
+    minimum between them, the lower side's end of the span."""
+    s0, c, d = search.best.score, math.log10(search.best.fudge), WARM_FUDGE_STEP
+    sm = search.score(order, horizon, 10.0 ** (c - d), "warm")
+    sp = search.score(order, horizon, 10.0 ** (c + d), "warm")
+    curvature = sp - 2.0 * s0 + sm
+    if not np.all(np.isfinite([sm, sp])):
+        return
+    if curvature > 0:
+        x = c - 0.5 * d * (sp - sm) / curvature
+        x = min(max(x, c - WARM_FUDGE_SPAN), c + WARM_FUDGE_SPAN)
+        # the parabola's value there: when it is not lower than the best of the three by
+        # WARM_FUDGE_GAIN, the replay would not change the choice
+        t = (x - c) / d
+        predicted = s0 + 0.5 * t * (sp - sm) + 0.5 * t * t * curvature
+        if predicted > (1.0 - WARM_FUDGE_GAIN) * min(s0, sm, sp):
             return
-        hull = (min(scored), max(scored))
-        centre = min(scored, key=scored.get)
-        near = sorted(sorted(scored, key=lambda x: abs(x - centre))[:3])
-        coef = np.polyfit(near, [scored[x] for x in near], 2)     # through the three
-        if coef[0] > 0:
-            x = min(max(-coef[1] / (2 * coef[0]), centre - WARM_FUDGE_SPAN),
-                    centre + WARM_FUDGE_SPAN)
-            # the parabola's value there: when it is not lower than the best score by
-            # WARM_FUDGE_GAIN, the replay would not change the choice
-            if float(np.polyval(coef, x)) > (1.0 - WARM_FUDGE_GAIN) * scored[centre]:
-                return
-        else:
-            lower_side = scored[near[0]] < scored[near[-1]]
-            x = centre - WARM_FUDGE_SPAN if lower_side else centre + WARM_FUDGE_SPAN
-        if min(abs(x - y) for y in scored) <= FUDGE_XTOL:
-            return
-        scored[x] = search.score(order, horizon, 10.0 ** x, "warm")
-        if not (scored[x] < min(v for y, v in scored.items() if y != x)
-                and not hull[0] <= x <= hull[1]):
-            return
+    else:
+        x = c - WARM_FUDGE_SPAN if sm < sp else c + WARM_FUDGE_SPAN
+    if min(abs(x - c), abs(x - c + d), abs(x - c - d)) > FUDGE_XTOL:
+        search.score(order, horizon, 10.0 ** x, "warm")
 
 
 def _neighbour_orders(order: int) -> list[int]:
