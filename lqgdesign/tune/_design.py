@@ -271,6 +271,8 @@ class Design:
 
     @property
     def stable_range(self) -> tuple[float, float]:
+        """The interval of true og keeping the loop stable (see the class docstring),
+        computed on first access for a nominal design."""
         if self._stable is None:
             lo, hi = (margin_range(self.controller, self.loop) if self.og_range is None
                       else stable_og_range(self.controller, self.loop, *self.og_range))
@@ -580,7 +582,8 @@ def _warm_search(search, order, horizon, fudge) -> bool:
         longer = at(choice[0], int(round(choice[1] * WARM_HORIZON_FACTOR)), alone=True)
         if search.screens[longer] < search.screens[choice]:
             choice = longer
-        search.say(f"warm: horizon {longer[1]} at order {choice[0]}, horizon {choice[1]} kept")
+        search.say(f"warm: horizon {longer[1]} screened at order {choice[0]}; horizon "
+                   f"{choice[1]} chosen")
     # the chosen model scored (the next best screened when its noise removal or its
     # controller fails)
     rest = sorted((k for k in search.screens if k != choice
@@ -833,9 +836,13 @@ class _Search:
                 self.identified[key] = None
             elif key not in self.identified:
                 t0 = time.perf_counter()
-                y = _subspace_check(self.train, self.fs, key[1], order)[0]
-                self.identified[key] = (_subspace_model(*pred[0], y, self.fs),
-                                        pred[1] + time.perf_counter() - t0)
+                try:
+                    y = _subspace_check(self.train, self.fs, key[1], order)[0]
+                    self.identified[key] = (_subspace_model(*pred[0], y, self.fs),
+                                            pred[1] + time.perf_counter() - t0)
+                except (LqgDesignError, np.linalg.LinAlgError) as exc:
+                    self.last_error = str(exc)
+                    self.identified[key] = None
         return self.identified[key]
 
     def fit(self, order, horizon=None):
