@@ -275,3 +275,18 @@ def test_previous_from_a_controller_file(case, tmp_path):
 def test_previous_from_header_refuses(header, mode, match):
     with pytest.raises(LqgDesignError, match=match):
         previous_from_header(header, mode)
+
+
+def test_previous_order_too_large_for_the_record_walks_down(case):
+    """A previous order the record cannot hold (its horizon is clipped below the order):
+    that model is not built, its lower neighbour is, and the walk goes on from there."""
+    _, records, _, _, _, _ = case
+    short = records[1][:1280]
+    messages = []
+    des = design(short, fs=FS, delay=2, previous={"order": 48, "horizon": 46, "fudge": 1.0},
+                 progress=messages.append)
+    c = des.candidates
+    screened = c[np.isnan(c["fudge"])]
+    assert np.isinf(screened["prediction_error"][screened["order"] == 48]).all()
+    assert des.order < 48 and set(c["stage"]) == {"warm"}
+    assert not any("falling back" in m for m in messages)

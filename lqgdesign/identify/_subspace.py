@@ -11,11 +11,11 @@ columns, split into the past ``Y_p`` (block rows ``0 .. i-1``) and the future
    (``Q`` is never formed, nor any ``j x j`` matrix). The
    orthogonal projection of the future on the past is ``O_i = Y_f / Y_p = L_21 Q_1^T``.
 2. Weighted SVD ``W_1 L_21 = U S V^T`` (``U`` and ``S^2`` as the eigen-decomposition of
-   ``M M^T``, ``M = W_1 L_21``; values at or below ``RANK_TOL`` = 1e-7 of the largest are
-   resolved only to ~1e-8 of it). ``weighting="cva"`` (canonical variate
-   analysis, W. E. Larimore, Proc. 29th IEEE CDC 1990, 596): ``W_1 = L_f^{-1}`` with
-   ``L_f L_f^T = Y_f Y_f^T / j``, and the singular values are the canonical
-   correlations between past and future (in [0, 1]). ``weighting="n4sid"``
+   ``M M^T``, ``M = W_1 L_21``: a value ``s`` to a relative ``~1e-16 (s_1 / s)^2``, 1e-10 at
+   ``s = 1e-3 s_1``; those at or below ``RANK_TOL`` = 1e-7 of the largest count as zero).
+   ``weighting="cva"`` (canonical variate analysis, W. E. Larimore, Proc. 29th IEEE CDC
+   1990, 596): ``W_1 = L_f^{-1}`` with ``L_f L_f^T = Y_f Y_f^T / j``, and the singular
+   values are the canonical correlations between past and future (in [0, 1]). ``weighting="n4sid"``
    (unweighted principal components, VODM ch. 3): ``W_1 = I``.
    All ``i m`` singular values are returned for order selection.
 3. Extended observability matrix ``Gamma_i = W_1^{-1} U_n S_n^{1/2}``; ``C`` is its
@@ -102,8 +102,7 @@ class SubspaceResult(IdentificationResult):
         innovation covariance).
     singular_values : (horizon * n_modes,) array
         All singular values of the weighted projection (canonical correlations
-        for CVA), for order selection (those below ``RANK_TOL`` times the largest to
-        about 1e-8 of it).
+        for CVA), for order selection (a value ``s`` to a relative ``~1e-16 (s_1 / s)^2``).
     horizon : int
         Number of block rows ``i`` of the past and of the future.
     weighting : str
@@ -229,9 +228,10 @@ def _weighted_svd(L, Lf, i, m, weighting, top=None):
 
     ``U`` and ``s`` are the eigenvectors and the square roots of the eigenvalues of
     ``M M^T``, ``M = W_1 L_21`` (``V`` is never needed): half the work of LAPACK's SVD of
-    ``M`` (a third less again for a few leading ones), and the same to rounding for every
-    singular value above :data:`RANK_TOL` ``s_1`` (below it, a value is known only to
-    about ``1e-8 s_1``, so it counts as zero in the rank).
+    ``M`` (a third less again for a few leading ones). An eigenvalue is known to
+    ``~1e-16 s_1^2``, so a singular value ``s`` to a relative ``~1e-16 (s_1 / s)^2`` (1e-10
+    at ``s = 1e-3 s_1``, the leading vectors of a model to rounding); those at or below
+    :data:`RANK_TOL` ``s_1`` count as zero in the rank.
     """
     im = i * m
     L21 = L[im:, :im]

@@ -213,6 +213,7 @@ def controller_report(controller, *, loop: Loop, telemetry: Telemetry | None = N
             [_svg(_search_figure(searches))]))
         for label, d in searches:
             fudges = np.unique(d.candidates["fudge"])
+            fudges = fudges[np.isfinite(fudges)]      # a warm start's screened-only rows
             if d.fudge in (fudges.min(), fudges.max()) and fudges.size > 1:
                 warnings.append(f"{label}: the chosen fudge factor {d.fudge:g} is at the edge "
                                 "of the searched grid")

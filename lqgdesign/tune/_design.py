@@ -237,8 +237,8 @@ class Design:
         score at each og) to the og-aware bound of the identified model, over
         ``og_range``; NaN for the nominal design.
     stable_range : (float, float)
-        Interval of true og keeping the loop stable (the margins at og = 1; for a nominal
-        design computed on first access, which the design itself does not need). A
+        Interval of true og keeping the loop stable (the margins at og = 1; computed on
+        first access, which the design itself does not need). A
         controller coupling modes has no per-loop margins: NaN for a nominal design,
         and ``og_range`` itself (checked stable on a fine grid) for a robust one.
     outliers : (n_steps, n_modes) bool array or None
@@ -272,7 +272,7 @@ class Design:
     @property
     def stable_range(self) -> tuple[float, float]:
         """The interval of true og keeping the loop stable (see the class docstring),
-        computed on first access for a nominal design."""
+        computed on first access."""
         if self._stable is None:
             lo, hi = (margin_range(self.controller, self.loop) if self.og_range is None
                       else stable_og_range(self.controller, self.loop, *self.og_range))
@@ -463,21 +463,16 @@ def _design(data, *, fs, delay, noise_var, orders, fudges, method, refine, holdo
                                          start=n_train) for g in ogs])
         worst = float(np.max(held / og_bound(b.model_d, loop, nv, ogs)))
         variance = replay_variance(controller, data, loop, nv, start=n_train)
-        stable = (float(rob.stable_range[0]), float(rob.stable_range[1]))
         say(f"robust over og in {og_range}: worst held-out ratio {worst:.4g}")
-    else:
-        stable = None         # Design.stable_range computes the margins when asked
     say(f"done in {time.perf_counter() - t_start:.1f} s")
     table = np.array(search.rows, dtype=CANDIDATE_DTYPE)
     table.setflags(write=False)
     for arr in (nv, b.noise_used, variance):
         arr.setflags(write=False)
-    out = Design(controller, b.model_d, b.model_p, b.order, b.horizon, fudge, nv,
-                 b.noise_used, variance, loop, table, method, b.refined,
-                 time.perf_counter() - t_start, og_range, og_model, worst)
-    if stable is not None:
-        object.__setattr__(out, "_stable", stable)   # robust_lqg's, the same interval
-    return out
+    # Design.stable_range computes the margins (or the robust check) when first read
+    return Design(controller, b.model_d, b.model_p, b.order, b.horizon, fudge, nv,
+                  b.noise_used, variance, loop, table, method, b.refined,
+                  time.perf_counter() - t_start, og_range, og_model, worst)
 
 
 def _full_search(search, coarse_orders, coarse_fudges, default_orders, fine, m):
@@ -558,7 +553,9 @@ def _warm_search(search, order, horizon, fudge) -> bool:
             0 if choice[0] == orders[0] else -1 if choice[0] == orders[-1] else None)
     if side is not None:
         end, inner = (at(orders[side]), at(orders[1] if side == 0 else orders[-2]))
-        jump = (search.screens[end] + search.screen_error(end, inner)
+        # (a neighbour that could not be built counts as far worse)
+        jump = (not np.isfinite(search.screens[inner])
+                or search.screens[end] + search.screen_error(end, inner)
                 < search.screens[inner])
         path = [orders[side]]
         for _ in range(WARM_MAX_STEPS if jump else 1):
@@ -759,7 +756,7 @@ class _Search:
         self.models = {}          # (order, horizon) -> _Fit or None
         self.screens = {}         # (order, horizon) -> held-out prediction error
         self.errors = {}          # (order, horizon) -> its squared errors, frame by frame
-        self.projections = {}     # subspace horizon -> (projection, leading vectors or None)
+        self.projections = {}     # subspace horizon -> (projection, its vector count or None)
         self.rows = []
         self.best = None
         self.last_error = None
