@@ -49,6 +49,7 @@ import os
 import re
 import sys
 import sysconfig
+import threading
 import time
 from collections.abc import Mapping, Sequence
 from urllib.parse import urlsplit
@@ -76,6 +77,8 @@ _IDENTITY_VERSION = 1
 # on a worker: the functions unpickled from their payload, by digest, so that a worker
 # loads a sweep's function once and its module-level caches last for all its points
 _LOADED: dict[bytes, object] = {}
+# held while a function is pickled with its uninstalled modules by value (_shipped)
+_SHIPPING = threading.Lock()
 
 
 class SweepError(LqgDesignError):
@@ -215,15 +218,19 @@ def _shipped(func) -> bytes:
     this process that are not installed (scripts, study and test modules) go by value."""
     import cloudpickle
 
-    mine = [m for m in _uninstalled_modules()
-            if m.__name__ not in cloudpickle.list_registry_pickle_by_value()]
-    for module in mine:
-        cloudpickle.register_pickle_by_value(module)
-    try:
-        return cloudpickle.dumps(func)
-    finally:
+    # cloudpickle's by-value registry is global: two sweeps started from two threads must
+    # not unregister a module while the other pickles with it (it would go by reference,
+    # and a worker could not import it)
+    with _SHIPPING:
+        mine = [m for m in _uninstalled_modules()
+                if m.__name__ not in cloudpickle.list_registry_pickle_by_value()]
         for module in mine:
-            cloudpickle.unregister_pickle_by_value(module)
+            cloudpickle.register_pickle_by_value(module)
+        try:
+            return cloudpickle.dumps(func)
+        finally:
+            for module in mine:
+                cloudpickle.unregister_pickle_by_value(module)
 
 
 def _uninstalled_modules():

@@ -410,3 +410,31 @@ def test_a_server_that_never_answers_is_refused_within_the_timeout(tmp_path):
     finally:
         server.kill()
         server.wait()
+
+
+def test_functions_shipped_from_several_threads_keep_their_modules_by_value(monkeypatch):
+    """Sweeps started from several threads at once (tests/test_cluster.py does it): while
+    one pickles a function with this (uninstalled) module by value, another must not take
+    the module out of cloudpickle's global by-value registry. Each dump is slowed down so
+    that, unserialised, the first to finish would unregister it under the others."""
+    import threading
+
+    import cloudpickle
+
+    from lqgdesign import _sweep
+
+    real_dumps, seen = cloudpickle.dumps, []
+
+    def slow_dumps(obj, *args, **kwargs):
+        time.sleep(0.05)
+        seen.append(__name__ in cloudpickle.list_registry_pickle_by_value())
+        return real_dumps(obj, *args, **kwargs)
+
+    monkeypatch.setattr(cloudpickle, "dumps", slow_dumps)
+    threads = [threading.Thread(target=_sweep._shipped, args=(_point,)) for _ in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert seen == [True] * 4
+    assert __name__ not in cloudpickle.list_registry_pickle_by_value()
