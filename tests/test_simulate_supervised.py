@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
+from _answer import Answer  # tests/_answer.py: the stub supervisors' reply
 
 import lqgdesign as lq
 from lqgdesign.controllers import transfer_state
@@ -25,23 +26,6 @@ MODEL = (V(1.5, 0.4, 20.0, fs=FS) + V(0.2, 0.9, 8.0, fs=FS) + V(22.0, 0.005, 15.
 NOISE_VAR = 0.5
 LOOP = lq.Loop(FS, 2)
 INTEGRATOR = lq.integrator(0.4, fs=FS, leak=0.99)
-
-
-@dataclass(frozen=True)
-class Answer:
-    """What an update returns, with the fields of lqgdesign.tune.Update."""
-
-    controller: object = None
-    state: object = None
-    accepted: bool = False
-    trigger: str = "scheduled"
-    reason: str = "kept the running controller"
-    design: object = None
-    og_est: object = 1.0
-    probe: object = None
-    order: object = None
-    fudge: object = None
-    predicted: object = None
 
 
 @dataclass

@@ -20,6 +20,7 @@ import dataclasses
 import control
 import numpy as np
 import pytest
+from _answer import Answer  # tests/_answer.py: the stub supervisors' reply
 
 import lqgdesign as lq
 from lqgdesign import PyramidWFS
@@ -288,18 +289,6 @@ def test_block_route_equals_the_dense_route_with_wfs():
     np.testing.assert_allclose(blocks.og_seen, joint.og_seen, rtol=1e-10)
 
 
-@dataclasses.dataclass(frozen=True)
-class _Answer:
-    """What an update returns, with the fields of lqgdesign.tune.Update."""
-
-    controller: object = None
-    state: object = None
-    accepted: bool = False
-    trigger: str = "scheduled"
-    reason: str = "kept"
-    probe: object = None
-
-
 @dataclasses.dataclass
 class _Supervisor:
     """The supervisor protocol of simulate: accepts ``new`` at its first update (None:
@@ -320,8 +309,8 @@ class _Supervisor:
     def update(self, telemetry, controller, *, valid=None):
         self.calls += 1
         if self.new is None or self.calls > 1:
-            return _Answer()
-        return _Answer(self.new, np.zeros(self.new.nstates), True, "first")
+            return Answer()
+        return Answer(self.new, np.zeros(self.new.nstates), True, "first")
 
 
 def test_supervised_run_with_wfs():
