@@ -13,7 +13,10 @@ against issue 17's targets, each printed with its numbers side by side in one ru
     (``best_integrator_gain`` on the night's spectrum averaged over the blocks, which
     minimises the mean residual since the residual variance is linear in the spectrum).
     Also run on nights not seen while building the supervisor: another seed, and a night
-    whose events come at other times (a gust from 55 s, a 143 Hz line on at 85 s).
+    whose events come at other times (a gust from 55 s, a 143 Hz line on at 85 s); with
+    ``--more-nights``, six more (``more_nights``: lines appearing below, between and above
+    the default lines, weak, slow, two at once, after a seeing change, after a line
+    switched off), not seen while building the drift fallback.
 (b) Optical gain drifting 1 -> 2 (``micado_night("og-drift")``), ``probe="auto"``: no
     divergence, every block from 30 s within 1.25 x the og-aware frozen bound; beside it the
     nominal LQG and the LQG robust over og (0.5, 2) designed once from the first 30 s.
@@ -28,8 +31,9 @@ against issue 17's targets, each printed with its numbers side by side in one ru
     optimal interval, ``--interval``), from the run of (a).
 
 Run: ``OPENBLAS_NUM_THREADS=1 python benchmarks/bench_supervisor.py [--quick] [--seed N]
-[--interval S]``. ``--quick``: the first night of (a), (b) and the margin-0 runs of (c), with
-a small design search (orders 8 to 24, no fine stage), (c)'s swaps at latency 0 only.
+[--interval S] [--more-nights]``. ``--quick``: the first night of (a), (b) and the margin-0
+runs of (c), with a small design search (orders 8 to 24, no fine stage), (c)'s swaps at
+latency 0 only.
 """
 
 from __future__ import annotations
@@ -96,6 +100,43 @@ def shifted_night(seed, duration=None):
     lines.append(ScheduledVibration(143.0, base.lines[-1].damping, switch, switch))
     return micado_night("default", seed=seed, duration=duration, lines=lines,
                         windshake=[(55.0, 1.0), (62.0, 1.8)])
+
+
+def _line_on(freq, t, rms, *, ramp=0.1, damping=None):
+    """A line of the default night's damping (or ``damping``) switched on from ``t`` over
+    ``ramp`` seconds to ``rms`` mas per axis."""
+    base = micado_night("default", seed=0, duration=1.0).lines[-1]
+    switch = [(t, 0.0), (t + ramp, rms)]
+    return ScheduledVibration(freq, base.damping if damping is None else damping, switch,
+                              switch)
+
+
+def more_nights():
+    """Six nights of other events, as ``(name, night)`` (seeds 11 to 16), each with the
+    default night's drifting fan and gust: a 7 mas line at 35 Hz (below the 60 Hz line)
+    from 63.3 s; a weak one (3 mas) at 150 Hz from 77.7 s; a 90 Hz line of damping 0.005
+    ramping over 1 s from 61.7 s; the atmosphere 1.5 times stronger from 50 to 55 s, then a
+    230 Hz line (above the 200 Hz one) at 92.2 s; two 5 mas lines, 125 and 170 Hz, at
+    81.05 s; the 200 Hz line switched off at 66 s, then a 110 Hz line at 88.8 s."""
+    lines = list(micado_night("default", seed=0, duration=1.0).lines[:-1])
+    rms200 = float(lines[2].rms_tip(0.0))
+    off = [(66.0, rms200), (66.1, 0.0)]
+    cases = [
+        ("a 35 Hz line at 63.3 s", {"lines": lines + [_line_on(35.0, 63.3, 7.0)]}),
+        ("a weak 150 Hz line at 77.7 s", {"lines": lines + [_line_on(150.0, 77.7, 3.0)]}),
+        ("a 90 Hz line ramping 1 s from 61.7 s",
+         {"lines": lines + [_line_on(90.0, 61.7, 7.0, ramp=1.0, damping=0.005)]}),
+        ("seeing x1.5 from 50 s, a 230 Hz line at 92.2 s",
+         {"lines": lines + [_line_on(230.0, 92.2, 7.0)], "atmosphere": [(50.0, 1.0),
+                                                                        (55.0, 1.5)]}),
+        ("125 and 170 Hz lines at 81.05 s",
+         {"lines": lines + [_line_on(125.0, 81.05, 5.0), _line_on(170.0, 81.05, 5.0)]}),
+        ("200 Hz line off at 66 s, a 110 Hz line at 88.8 s",
+         {"lines": lines[:2] + [ScheduledVibration(200.0, lines[2].damping, off, off),
+                                _line_on(110.0, 88.8, 7.0)]}),
+    ]
+    return [(f"{name}, seed {11 + i}", micado_night("default", seed=11 + i, **kw))
+            for i, (name, kw) in enumerate(cases)]
 
 
 def blocks(night, fb, residual):
@@ -339,6 +380,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=1, help="seed of the nights and the noise")
     ap.add_argument("--interval", type=float, default=5.0,
                     help="interval of (a) and (d) (the study's optimum)")
+    ap.add_argument("--more-nights", action="store_true",
+                    help="(a) on six more nights of other events (more_nights)")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore", lq.errors.LqgDesignWarning)
     t0 = time.perf_counter()
@@ -348,6 +391,8 @@ def main(argv=None) -> int:
         nights += [(f"default, seed {args.seed + 1}", micado_night("default",
                                                                    seed=args.seed + 1)),
                    (f"shifted events, seed {args.seed + 2}", shifted_night(args.seed + 2))]
+    if args.more_nights:
+        nights += more_nights()
     ok_a, sup = target_a(nights, args.seed, args.interval, options, args.quick)
     ok_b = target_b(args.seed, options)
     ok_c = target_c(args.seed, options, args.quick)

@@ -184,7 +184,8 @@ def simulate(controller, d, loop: Loop, noise_var=0.0, *, noise=None, seed=None,
        last frame ``observe`` was given. An accepted update's controller starts from its
        ``state`` (its state at the next frame,
        :func:`lqgdesign.controllers.transfer_state`; zeros if None) and runs in shadow
-       for ``latency`` (rounded to frames); with ``latency`` 0 it takes over at the next
+       for ``latency`` (rounded to frames); with ``latency`` 0, or when the update is
+       ``immediate`` (a fallback computed at an earlier update), it takes over at the next
        frame. The update's ``probe`` replaces the running one from the next frame on (a
        ``SineProbe``'s phase is referred to frame 0 of the run, so it stays continuous);
        before the first update the supervisor's ``probe`` runs.
@@ -603,7 +604,8 @@ class _Schedule:
         mats, shadow_step, xs = _accepted_controller(upd, fs, m, split=self.split)
         self.shadow = (upd.controller, mats, shadow_step, xs, end + self.latency,
                        len(self.rows) - 1)
-        if self.latency == 0:                  # takes over at the next frame, as delivered
+        if self.latency == 0 or getattr(upd, "immediate", False):
+            # takes over at the next frame, as delivered (immediate: computed earlier)
             self._take_over(upd.controller, mats, xs)
             self.shadow = None
             self.rows[-1]["applied"] = end / fs

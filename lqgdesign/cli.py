@@ -266,6 +266,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--og-range", help="LO:HI, designs robust over this og interval, accepted "
                    "only if stable over it")
     p.add_argument("--no-drift", action="store_true", help="no early update on drift")
+    p.add_argument("--no-fallback", action="store_true",
+                   help="on a drift detection, keep the running controller until the re-tune "
+                   "(default: switch at once to the running design's fallback, |E| <= "
+                   f"{tune.FALLBACK_PEAK:g})")
     p.add_argument("--gain", type=float, default=_START_GAIN,
                    help=f"gain of the integrator the night starts with (default {_START_GAIN})")
     p.add_argument("--magnitude", type=float, default=MICADO_MAGNITUDE)
@@ -744,7 +748,7 @@ def _supervise(args) -> int:
                 f"{g_ref * mg.gain_margin_upper / og_max:.4g})")
         sup = tune.Supervisor(interval=args.interval, window=args.window, latency=args.latency,
                               og_range=og_range, probe="auto" if args.probe == "auto" else None,
-                              drift=not args.no_drift,
+                              drift=not args.no_drift, fallback=not args.no_fallback,
                               design_options=({"fine": False} if args.quick else {})
                               | ({"og_range": og_range} if og_range else {}))
         run = simulate(start, night.d, night.loop, night.noise_var, seed=noise_seed,

@@ -18,3 +18,5 @@ class Answer:
     order: object = None
     fudge: object = None
     predicted: object = None
+    scores: object = None
+    immediate: bool = False

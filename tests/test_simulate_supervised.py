@@ -42,6 +42,7 @@ class FixedSupervisor:
     probes: list = field(default_factory=list)
     cold: bool = False
     drift_at: tuple = ()
+    immediate: tuple = ()                              # the updates answered immediate
     observed: list = field(default_factory=list)      # (frames so far, chunk)
     calls: list = field(default_factory=list)         # (frames so far, window, running)
 
@@ -65,7 +66,7 @@ class FixedSupervisor:
         state = (np.zeros(new.nstates) if self.cold else
                  transfer_state(new, telemetry, probe=self.probe, start=seen - telemetry.n_steps))
         return Answer(new, state, True, trigger, f"update {i}", None, 1.0, probe, [4], [1.5],
-                      [0.25])
+                      [0.25], immediate=i in self.immediate)
 
 
 def draw(n, seed=1, m=1):
@@ -192,6 +193,31 @@ def test_drift_trigger_restarts_the_schedule_and_preempts_the_latency():
     np.testing.assert_allclose(run.updates["applied"], [np.nan, 1.55] + [np.nan] * 5,
                                rtol=0, atol=1e-12)
     assert [c[0] for c in sup.calls] == [round(t * FS) for t in run.updates["time"]]
+
+
+def test_immediate_update_takes_over_at_once_and_supersedes_the_shadow():
+    # the 1.3 s update's LQG is in its latency (0.5 s) when the drift one at 1.5 s answers
+    # immediate (a fallback computed earlier): that one takes over at the next frame, the
+    # 1.3 s one never does, and from the takeover the loop is the fallback's run from its
+    # delivered state
+    d, w = draw(3000, seed=5)
+    lqg = lq.lqg(MODEL, LOOP, NOISE_VAR)
+    fallback = lq.lqg(MODEL, LOOP, NOISE_VAR, fudge=30.0)
+    sup = FixedSupervisor(interval=1.0, window=0.5, latency=0.5,
+                          controllers=[None, lqg, fallback], drift_at=(1.3, 1.5),
+                          immediate=(2,))
+    run = lq.simulate(INTEGRATOR, d, LOOP, noise=w, supervisor=sup)
+    np.testing.assert_allclose(run.updates["applied"], [np.nan, np.nan, 1.5] + [np.nan] * 4,
+                               rtol=0, atol=1e-12)
+    assert run.updates["reason"][1] == "update 1; superseded at 1.5 s before its takeover"
+    assert [c[2] for c in sup.calls] == [INTEGRATOR] * 3 + [fallback] * 4
+    # the integrator's loop up to the takeover at frame 750 (r up to it, as in the shadow
+    # test above), the fallback's from the next frame on
+    alone = lq.simulate(INTEGRATOR, d, LOOP, noise=w)
+    scale = np.max(np.abs(alone.residual))
+    np.testing.assert_allclose(run.residual[:751], alone.residual[:751], rtol=0,
+                               atol=1e-10 * scale)
+    assert np.max(np.abs(run.residual[751:800] - alone.residual[751:800])) > 1e-3 * scale
 
 
 def test_probe_runs_phase_continuous_and_unseen():

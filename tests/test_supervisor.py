@@ -377,42 +377,143 @@ def test_drift_fires_on_a_line_and_stays_quiet_on_a_stationary_record(micado):
     assert len(feed(sup, up.controller, d, 1000)) == 1      # once, until an update
     sup, up = supervised()
     r = lq.simulate(up.controller, d, loop, sc.noise_var, seed=9)
-    fired, updates = [], []
+    fired, updates, running, first_designs = [], [], up.controller, sup.designs
     for k in range(1000, d.shape[0] - 49, 50):
         if sup.observe(lq.Telemetry(r.measurement[k:k + 50], r.command[k:k + 50], fs=FS)):
             fired.append((k + 50) / FS)
             updates.append(sup.update(_telemetry(r, loop, slice(k + 50 - N_WINDOW, k + 50)),
-                                      up.controller))
-            if len(fired) == 2:
+                                      running))
+            if updates[-1].accepted:
+                running = updates[-1].controller
+            if len(fired) == 3:
                 break
-    assert 10.0 < fired[0] <= 10.5, fired
-    # the first drift update has too few frames since the change for a design: a re-tune
-    first = updates[0]
-    assert first.trigger == "drift" and "re-tuned on the" in first.reason, first.reason
-    # and it already lowers the residual of the new conditions (measured 40 against 64
-    # and 75 mas^2; the bound is 18)
     psd = sc.total_psd()
     new = lq.models.Psd(psd.freqs, psd.values + line.psd(psd.freqs).reshape(-1, 1), FS)
     v_old = lq.residual_variance(up.controller, new, loop, sc.noise_var)
-    assert first.accepted, first.reason
-    assert np.all(lq.residual_variance(first.controller, new, loop, sc.noise_var)
-                  < 0.85 * v_old)
-    # drift_wait later, the design from the frames since the change only
-    wait = lq.tune.DRIFT_WAIT
-    assert 10.0 + wait - 0.5 < fired[1] <= 10.5 + wait, fired
+    # detected in the first 0.1 s chunk of the line, and dated to its onset (frame 5000)
+    # to within a chunk by the change point of the span
+    assert fired[0] == 10.1, fired
+    assert abs(sup._onset - 4000) <= 50, sup._onset        # observe counts from frame 1000
+    # the first drift update: the fallback, at once (computed with the first design)
+    first = updates[0]
+    assert first.trigger == "drift" and first.immediate and first.accepted, first.reason
+    assert "fallback on the" in first.reason, first.reason
+    fb_margins = lq.analysis.margins(first.controller, loop)
+    assert all(g.modulus_margin >= 1 / lq.tune.FALLBACK_PEAK - 1e-9 for g in fb_margins)
+    # it is the first design's model at a larger fudge: |E| <= 1.5 everywhere, and the
+    # smallest such fudge of the 10^(1/4) ladder (at the one below |E| exceeds 1.5)
+    for i, des in enumerate(first_designs):
+        assert first.fudge[i] > des.fudge and first.order[i] == des.order
+        below = lq.lqg(des.model, loop, des.filter_noise_var, fudge=first.fudge[i] / 10**0.25)
+        assert (lq.analysis.margins(below, loop)[0].modulus_margin
+                < 1 / lq.tune.FALLBACK_PEAK) or first.fudge[i] / des.fudge < 1.8
+    # which amplifies the line less than the running LQG (measured 37 and 40 mas^2
+    # against 64 and 75; the bound is 18)
+    v_fb = lq.residual_variance(first.controller, new, loop, sc.noise_var)
+    assert np.all(v_fb < 0.75 * v_old), (v_fb, v_old)
+    # retune_wait (0.3 s) after the onset: the re-tune, which finds the line (measured 18.8
+    # and 19.8 mas^2)
     second = updates[1]
-    assert second.trigger == "drift", second.reason
-    assert "designed from the 1250 frames since the change" in second.reason, second.reason
-    # that design knows the line: on the new conditions it beats the running LQG (which
-    # amplifies the line) by far
+    assert 10.0 + lq.tune.RETUNE_WAIT <= fired[1] <= 10.1 + lq.tune.RETUNE_WAIT + 0.1, fired
+    assert second.trigger == "drift" and not second.immediate, second.reason
+    assert "re-tuned on the" in second.reason and "line 11" in second.reason, second.reason
     assert second.accepted, second.reason
-    v_new = lq.residual_variance(second.controller, new, loop, sc.noise_var)
+    v_re = lq.residual_variance(second.controller, new, loop, sc.noise_var)
+    assert np.all(v_re < 0.8 * v_fb), (v_re, v_fb)
+    # drift_wait after the onset, the design from the frames since the change only
+    wait = lq.tune.DRIFT_WAIT
+    assert 10.0 + wait <= fired[2] <= 10.1 + wait + 0.1, fired
+    third = updates[2]
+    assert third.trigger == "drift", third.reason
+    assert "frames since the change" in third.reason, third.reason
+    # the controller that runs after it knows the line (its own if the guard accepts it,
+    # as measured, else the re-tune's): on the new conditions it beats the first LQG by far
+    final = third.controller if third.accepted else second.controller
+    v_new = lq.residual_variance(final, new, loop, sc.noise_var)
     assert np.all(v_new < 0.5 * v_old), (v_new, v_old)
     # the trigger of the next one is "scheduled"
     lost = np.ones(N_WINDOW, dtype=bool)
     lost[-100] = False                     # a skipped window: a quick update
     tel = _telemetry(r, loop, slice(0, N_WINDOW))
     assert sup.update(tel, up.controller, valid=lost).trigger == "scheduled"
+
+
+def test_change_point_dates_a_step_in_variance():
+    # white Gaussian series whose variance steps from 1 to 9 at row k0 of a 250-row span
+    # (50 rows after it at k0 = 200, the case of a detection in the first 0.1 s chunk):
+    # the likelihood ratio's maximum dates it to a few rows. Measured on 200 draws each:
+    # median error 0 to 1 row, 95th percentile 6, at most 16 (the first squared samples
+    # after the step can be small by chance, a chi-square of one degree of freedom). The
+    # bounds: twice those. A series with no step gives a row anywhere, never an error
+    from lqgdesign.tune._supervisor import _change_point
+    rng = np.random.default_rng(4)
+    for k0 in (10, 120, 200):
+        err = np.array([abs(_change_point((rng.standard_normal(250)
+                                           * np.where(np.arange(250) < k0, 1.0, 3.0)) ** 2)
+                            - k0) for _ in range(200)])
+        assert np.median(err) <= 2 and np.percentile(err, 95) <= 12 and err.max() <= 32, k0
+    assert 0 <= _change_point(rng.standard_normal(250) ** 2) < 250
+    assert _change_point(np.full(50, 0.5)) == 0          # no rise: nothing to date
+
+
+def test_a_refused_update_leaves_no_blind_span(micado):
+    # the drift statistic keeps the frames the running controller has run through a
+    # refused update (it goes on running): a strong line right after one is detected in
+    # the first 0.1 s chunk, not only once a new span has filled (0.5 s)
+    sc, _, _, _ = micado
+    loop = sc.loop
+    run = lq.simulate(_integrator(), sc.d[:N_WINDOW], loop, sc.noise_var, seed=2)
+    sup = Supervisor(interval=5.0, window=6.0, design_options=SMALL)
+    up = sup.update(_telemetry(run, loop), _integrator())
+    line = lq.DisturbanceModel.vibration(118.0, 0.001, 4.0, fs=FS)
+    d = sc.d.copy()
+    d[5000:] += np.column_stack([line.simulate(d.shape[0], seed=s)[:, 0]
+                                 for s in (7, 8)])[5000:]
+    r = lq.simulate(up.controller, d, loop, sc.noise_var, seed=9)
+
+    def chunk(k):
+        return lq.Telemetry(r.measurement[k:k + 50], r.command[k:k + 50], fs=FS)
+
+    for k in range(3000, 5000, 50):
+        assert not sup.observe(chunk(k))
+    # an update the guard refuses (margin 0.99: a new controller must be 100 times better)
+    sup.margin = 0.99
+    refused = sup.update(_telemetry(r, loop, slice(2000, 5000)), up.controller)
+    assert not refused.accepted and "refused: held-out score" in refused.reason
+    assert sup.observe(chunk(5000))
+    # the fallback computed with the first update, at once
+    sup.margin = 0.02
+    assert sup.update(_telemetry(r, loop, slice(2050, 5050)), up.controller).immediate
+
+
+def test_without_fallback_the_retune_waits_for_the_new_line(micado):
+    # fallback=False: the detection is the same, and the first drift update is the re-tune,
+    # due retune_wait after the change's date (not at the detection, when the line has
+    # been seen for a chunk only), which finds the line
+    sc, _, _, _ = micado
+    loop = sc.loop
+    run = lq.simulate(_integrator(), sc.d[:N_WINDOW], loop, sc.noise_var, seed=2)
+    sup = Supervisor(interval=5.0, window=6.0, design_options=SMALL, fallback=False,
+                     retune_wait=0.4)
+    up = sup.update(_telemetry(run, loop), _integrator())
+    line = lq.DisturbanceModel.vibration(118.0, 0.001, 2.0, fs=FS)
+    d = sc.d.copy()
+    d[5000:] += np.column_stack([line.simulate(d.shape[0], seed=s)[:, 0]
+                                 for s in (7, 8)])[5000:]
+    r = lq.simulate(up.controller, d, loop, sc.noise_var, seed=9)
+    fired = None
+    for k in range(3000, 6000, 50):
+        if sup.observe(lq.Telemetry(r.measurement[k:k + 50], r.command[k:k + 50], fs=FS)):
+            fired = k + 50
+            break
+    assert fired is not None and 5000 + 0.4 * FS <= fired <= 5000 + 0.6 * FS, fired
+    retune = sup.update(_telemetry(r, loop, slice(fired - N_WINDOW, fired)), up.controller)
+    assert not retune.immediate and "re-tuned on the" in retune.reason, retune.reason
+    assert "line 11" in retune.reason, retune.reason
+    with pytest.raises(LqgDesignError, match="fallback"):
+        Supervisor(interval=5.0, window=6.0, fallback=1)
+    with pytest.raises(LqgDesignError, match="retune_wait"):
+        Supervisor(interval=5.0, window=6.0, retune_wait=0.0)
 
 
 def test_observe_before_the_first_update_and_without_drift():

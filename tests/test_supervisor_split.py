@@ -173,12 +173,14 @@ def test_bumpless_swap_between_split_lqgs():
 
 def test_drift_update_of_a_split_loop():
     # a 118 Hz line (7 mas per axis, the default night's) switched on at 13 s under the
-    # split LQG of the first update: the drift statistic fires, the drift update re-tunes
-    # the running models (each candidate split and scored with the mirrors, the running
-    # split controller's own modes among them), then the design from the frames since the
-    # change. Judged on the conditions frozen at 15 s with the mirrors (split_analysis)
-    # against the minimum variance there; measured on seeds 1 to 4: the first controller
-    # 18 to 22 times the bound, the re-tuned one 6.3 to 13.5, the drift design 1.05 to 1.16
+    # split LQG of the first update: the drift statistic fires, the first drift update
+    # switches to the fallback at once (split, its loop with the mirrors |E| <= 1.5), the
+    # second re-tunes the running models (each candidate split and scored with the mirrors,
+    # the running split controller's own modes among them), then the design from the frames
+    # since the change. Judged on the conditions frozen at 15 s with the mirrors
+    # (split_analysis) against the minimum variance there; measured on the night's seeds 1
+    # to 4: the first controller 18 to 22 times the bound, the fallback 5.2 to 5.6, the
+    # re-tuned one 1.07 to 1.16, the drift design 1.05 to 1.22 (refused on seed 2)
     lines = [ScheduledVibration.from_vibration(p) for p in micado_vibrations(damping=0.001)]
     on = [(13.0, 0.0), (13.1, lq.scenarios.NIGHT_NEW_LINE_RMS)]
     lines.append(ScheduledVibration(118.0, 0.001, on, on))
@@ -186,17 +188,21 @@ def test_drift_update_of_a_split_loop():
     sup = Recording(supervisor(latency=0.5))
     run = lq.simulate_split(split_integrator(), night.d, night.loop, night.noise_var,
                             slow=SLOW, fast=FAST, seed=2, supervisor=sup)
-    assert run.updates["trigger"].tolist() == ["first", "drift", "drift"]
+    assert run.updates["trigger"].tolist() == ["first", "drift", "drift", "drift"]
     assert run.updates["accepted"].all()
-    assert "re-tuned on the" in sup.updates[1].reason
+    fallback, retune, drift_design = sup.updates[1:]
+    assert fallback.immediate and "fallback on the" in fallback.reason
+    assert run.updates["applied"][1] == run.updates["time"][1]     # at once
+    assert "re-tuned on the" in retune.reason and not retune.immediate
     model = night.frozen(15.0)[0]
     bound = lq.minimum_variance(model, night.loop, night.noise_var)
     exact = [lq.analysis.split_analysis(u.controller, model, night.loop, night.noise_var,
                                         slow=SLOW, fast=FAST).residual_variance / bound
              for u in sup.updates]
     assert all(u.controller.noutputs == 4 for u in sup.updates)
-    assert np.all(exact[1] < 0.8 * exact[0]), exact
-    assert np.all(exact[2] < 1.3), exact
+    assert np.all(exact[1] < 0.6 * exact[0]), exact
+    assert np.all(exact[2] < 0.5 * exact[1]), exact
+    assert np.all(exact[3] < 1.3), exact
 
 
 def test_ideal_mirrors_give_the_one_actuator_supervised_run():

@@ -34,7 +34,11 @@ due). An update
    (:func:`lqgdesign.analysis.margins`);
 6. gives the new controller's initial state for a bumpless swap
    (:func:`lqgdesign.controllers.transfer_state` over the window, with the probe's samples
-   in it, whose phase is read off the commands: see ``Supervisor._probe_samples``).
+   in it, whose phase is read off the commands: see ``Supervisor._probe_samples``);
+7. with ``fallback=True``, computes the accepted design's fallback: per mode its model at
+   the smallest larger fudge whose loop amplifies no frequency by more than
+   :data:`FALLBACK_PEAK` (``|E| <= 1.5``), the controller a drift detection switches to
+   at once (below).
 
 A loop of two actuators (``Supervisor(actuators=(slow, fast), split=F)``, the M5/M4 split
 run by :func:`lqgdesign.simulate_split`) is run by a split controller ``S`` (``u_slow``,
@@ -78,8 +82,20 @@ record stay below ``drift_rate`` per hour (tests of overlapping spans are positi
 correlated, which makes the bound loose). After an update, no test runs until a full span
 of frames recorded under the controller of the prediction has been seen (the running
 controller's prediction is kept until the swap, ``latency`` after an accepted update);
-after it fires, none until the next update. What follows a detection (a quick re-tune,
-then a design from the frames since the change) is described in :meth:`Supervisor.observe`.
+after it fires, none until the next update. An update that is refused leaves the running
+controller, and the frames it has run are kept: only its prediction is renewed from the
+newer window. The change is dated by the most likely step in the span's normalised mean
+square (``_change_point``, the likelihood ratio of a step in a Gaussian variance), not to
+the span's start. What follows a detection is described in :meth:`Supervisor.observe`:
+
+1. the fallback of the running design, at once (``Update.immediate``: it was computed at
+   that design's update, so it needs no computing time), if it scores better than the
+   running controller on the frames since the change. The running LQG amplifies a line
+   that appears between its model's lines by its ``|E|^2`` there, 10 to 15 between the
+   MICADO lines; the fallback by at most ``FALLBACK_PEAK^2 = 2.25``;
+2. ``retune_wait`` (0.3 s) after the change, a re-tune of the running models, with a new
+   line's frequency read from the frames since the change;
+3. ``drift_wait`` (2.5 s) after it, a design from the frames since the change.
 
 Measured on the MICADO case (tip and tilt, magnitude 13.25; the first update from 6 s
 of integrator telemetry with a 12-candidate search, then the accepted LQG run on the same
@@ -139,9 +155,9 @@ from ._hybrid import HYBRID_LEAK, HybridDesign
 from ._probe import design_probe
 from ._robust import check_og_range
 
-__all__ = ["DRIFT_DOF_FACTOR", "DRIFT_RATE", "DRIFT_SPAN", "DRIFT_WAIT", "OG_MAX_REL_STD",
-           "PROBE_COST", "PROBE_FREQ_STEP", "RETUNE_DAMPINGS", "RETUNE_GAINS",
-           "RETUNE_LINE_CONTRAST", "Supervisor", "Update"]
+__all__ = ["DRIFT_DOF_FACTOR", "DRIFT_RATE", "DRIFT_SPAN", "DRIFT_WAIT", "FALLBACK_PEAK",
+           "OG_MAX_REL_STD", "PROBE_COST", "PROBE_FREQ_STEP", "RETUNE_DAMPINGS",
+           "RETUNE_GAINS", "RETUNE_LINE_CONTRAST", "RETUNE_WAIT", "Supervisor", "Update"]
 
 #: target rate of false drift alarms on a stationary record, per hour (``drift_rate``)
 DRIFT_RATE = 1.0
@@ -168,6 +184,14 @@ RETUNE_GAINS = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5)
 RETUNE_DAMPINGS = (0.002, 0.01)
 #: smallest ratio of the periodograms after and before the change for a new line
 RETUNE_LINE_CONTRAST = 10.0
+#: largest |E| (the rejection's modulus, 1 / the modulus margin) of the fallback a drift
+#: detection switches to at once (``fallback=True``)
+FALLBACK_PEAK = 1.5
+#: seconds of frames after a detected change before the re-tune (``retune_wait``): what the
+#: strongest new line needs to show in a periodogram (:data:`RETUNE_LINE_CONTRAST`)
+RETUNE_WAIT = 0.3
+#: fewest frames since the change in which a re-tune looks for a new line
+_LINE_MIN_FRAMES = 64
 #: the options of :func:`design` a Supervisor may pass on (``design_options``)
 _DESIGN_OPTIONS = ("orders", "fudges", "method", "refine", "holdout", "fine", "og_range")
 #: the errors of a data fault inside an update: recorded, never raised
@@ -231,6 +255,10 @@ class Update:
         NaN where unknown (no new controller was made: a skipped window, a failed design;
         both for a skipped window), inf for a controller whose loop is unstable on the
         window.
+    immediate : bool
+        True for the fallback a drift detection switches to (computed at an earlier update,
+        so no computing time): it takes over at the frame after the window's last one, not
+        ``latency`` later. False for every other update.
     """
 
     controller: control.StateSpace | None
@@ -245,6 +273,7 @@ class Update:
     fudge: np.ndarray
     predicted: np.ndarray
     scores: np.ndarray
+    immediate: bool = False
 
 
 class Supervisor:
@@ -286,6 +315,13 @@ class Supervisor:
         Seconds of frames recorded after a detected change before the drift update is due
         (> 0; at least a design's minimum, ``DESIGN_MIN_STEPS + delay`` frames), which
         designs from those frames only (:meth:`observe`).
+    fallback : bool
+        Switch to the running design's fallback at once on a detection (:meth:`observe`;
+        computed at every accepted design, step 7 of the module docstring). False: the
+        running controller stays until the re-tune takes over.
+    retune_wait : float
+        Seconds of frames after a detected change before the re-tune is due (> 0; at least
+        64 frames, at most ``drift_wait``).
     design_options : mapping, optional
         Options passed to every :func:`design` (keys among ``orders``, ``fudges``,
         ``method``, ``refine``, ``holdout``, ``fine``, ``og_range``), e.g. a small search.
@@ -359,8 +395,9 @@ class Supervisor:
 
     def __init__(self, *, interval, window, latency=0.0, og_range=None, probe=None,
                  noise_var=None, margin=0.02, drift=True, drift_rate=DRIFT_RATE,
-                 drift_span=DRIFT_SPAN, drift_wait=DRIFT_WAIT, design_options=None,
-                 previous=None, actuators=None, split=None):
+                 drift_span=DRIFT_SPAN, drift_wait=DRIFT_WAIT, fallback=True,
+                 retune_wait=RETUNE_WAIT, design_options=None, previous=None,
+                 actuators=None, split=None):
         self.interval = v.positive("interval", interval)
         self.window = v.positive("window", window)
         self.latency = v.positive("latency", latency, allow_zero=True)
@@ -386,6 +423,10 @@ class Supervisor:
         self.drift_rate = v.positive("drift_rate", drift_rate)
         self.drift_span = v.positive("drift_span", drift_span)
         self.drift_wait = v.positive("drift_wait", drift_wait)
+        if not isinstance(fallback, (bool, np.bool_)):
+            raise LqgDesignError(f"fallback must be True or False, got {fallback!r}")
+        self.fallback = bool(fallback)
+        self.retune_wait = v.positive("retune_wait", retune_wait)
         if design_options is None:
             design_options = {}
         if not isinstance(design_options, Mapping):
@@ -403,7 +444,9 @@ class Supervisor:
         self.n_updates = 0
         self._m = None
         self._drift_due = False      # observe() returned True since the last update
-        self._pending_full = False   # a re-tune was made: the drift design is still due
+        self._stage = None           # the next step after a change: fallback, retune, design
+        self._due = None             # frame (observe's count) at which that step is due
+        self._fallback = None        # (controller, order, fudge) of the running design
         self._next = None            # (prediction, frame) of an accepted controller
         self._frames = 0             # frames fed to observe()
         self._onset = None           # frame (observe's count) of the last change, or None
@@ -481,6 +524,7 @@ class Supervisor:
                 notes.append(f"designed from the {n} frames since the change")
             elif trigger == "drift":
                 quick = since
+        stage, self._stage = self._stage, None
         y = telemetry.measurements.reshape(telemetry.n_steps, m)[-n:]
         u = telemetry.commands.reshape(telemetry.n_steps, m)[-n:]
         mask = mask[-n:]
@@ -496,12 +540,17 @@ class Supervisor:
                 "a design needs: window skipped, running controller kept")
         window = Telemetry(y, u, fs=fs, delay=delay)
         try:
+            if quick is not None and stage == "fallback" and self._fallback is not None:
+                # just detected: the fallback computed with the running design, at once;
+                # the re-tune once retune_wait of frames show the new conditions
+                self._stage, self._due = "retune", self._onset + self._n_retune
+                return self._fall_back(window, mats, trigger, quick, notes)
             if quick is not None:
                 # too few frames since the change for a design: re-tune the running
                 # models now, re-design once drift_wait has passed (observe)
-                self._pending_full = True
+                self._stage, self._due = "design", self._onset + self._n_wait
                 return self._retune(window, mats, own, trigger, quick, notes)
-            self._pending_full = False
+            self._due = None
             self._estimate_og(window, notes)
             return self._redesign(window, mats, trigger, notes)
         except _FAULTS as exc:
@@ -547,6 +596,8 @@ class Supervisor:
                                          f"{fs:g} Hz: {exc}") from None
         self.loop, self._m, self._n_window = Loop(fs, delay), m, n_window
         self._n_wait = max(int(round(self.drift_wait * fs)), DESIGN_MIN_STEPS + delay)
+        self._n_retune = min(max(int(round(self.retune_wait * fs)), _LINE_MIN_FRAMES),
+                             self._n_wait)
         self.og_est = np.ones(m)
 
     def _running(self, controller, fs, m):
@@ -667,6 +718,7 @@ class Supervisor:
         state = self._state(new, window, _scaled(mats, np.ones(m), loop1.fs), notes)
         self.designs = self._warm = tuple(designs)
         self._predict(modelled, data, accepted=True)
+        self._fallback = self._make_fallback(designs) if self.fallback else None
         if self._auto_probe and self.probe is None:
             self._choose_probe(block, designs, nv, notes)
         return self._update(new, True, trigger, why + _notes(notes), des, og, s_new,
@@ -707,8 +759,6 @@ class Supervisor:
                 for model, extra in models:
                     for k in range(0, 11):
                         f = des.fudge * 10 ** (k / 2)
-                        if not extra and k == 0:
-                            continue          # the running design itself
                         try:
                             cands.append((self._split(lqg(model, loop1, des.filter_noise_var,
                                                           fudge=f)),
@@ -742,6 +792,61 @@ class Supervisor:
         return self._update(new, True, trigger, f"accepted: {head}; {scores}" + _notes(notes),
                             None, og, s_new, state=state, order=order, fudge=fudge,
                             scores=(new_sum, run_sum))
+
+    def _make_fallback(self, designs):
+        """``(block, order, fudge, time)``: per mode, the design's model at the smallest
+        fudge ``10^(k/4)`` times its own (``k >= 1``) whose loop has ``|E| <=``
+        :data:`FALLBACK_PEAK` at every frequency (its modulus margin at least
+        ``1 / FALLBACK_PEAK``; with ``og_range``, also stable over it), side by side; None
+        when a mode has none up to ``1e5`` times its fudge. A new line is then amplified
+        by at most ``FALLBACK_PEAK^2`` wherever it appears, at the cost of a larger residual
+        on the modelled disturbance for the seconds until the re-tune takes over."""
+        loop1, blocks, fudges = self.loop, [], []
+        for d in designs:
+            for k in range(1, 21):
+                f = d.fudge * 10 ** (k / 4)
+                try:
+                    c = lqg(d.model, loop1, d.filter_noise_var, fudge=f)
+                    mg = margins(self._modelled(self._split(c)), loop1)[0]
+                except _FAULTS:
+                    continue
+                robust = self.og_range is None or (mg.gain_margin_lower < self.og_range[0]
+                                                   and mg.gain_margin_upper > self.og_range[1])
+                if mg.modulus_margin * FALLBACK_PEAK >= 1 and robust:
+                    break
+            else:
+                return None
+            blocks.append(c)
+            fudges.append(f)
+        return (hybrid(blocks), np.array([d.order for d in designs], dtype=np.int64),
+                np.array(fudges), self._frames / self.loop.fs)
+
+    def _fall_back(self, window, mats, trigger, since, notes) -> Update:
+        """The first drift update when a fallback is ready: it replaces the running
+        controller at once if it scores better on the ``since`` frames since the change
+        (the guard's rule); its state for the bumpless swap as for any update."""
+        loop1, m, og = self.loop, self._m, self.og_est.copy()
+        data, nv, _ = self._window_pol(window, og)
+        start = max(data.shape[0] - max(since, 1), 0)
+        s_run = _score(_scaled(mats, og, loop1.fs), data, loop1, nv, start)
+        block, order, fudge, made = self._fallback
+        s_new = _score(self._modelled(self._split(block)), data, loop1, nv, start)
+        new_sum, run_sum = float(np.sum(s_new)), float(np.sum(s_run))
+        head = (f"fallback on the {since} frames since the change (the running design's "
+                "model at fudge " + ", ".join(f"{f:.3g}" for f in fudge)
+                + f", |E| <= {FALLBACK_PEAK:g}, computed at {made:.6g} s)")
+        scores = f"score new {new_sum:.4g} vs running {run_sum:.4g}"
+        if not (np.isfinite(new_sum) and (not np.isfinite(run_sum)
+                                          or new_sum < (1 - self.margin) * run_sum)):
+            return self._update(None, False, trigger, f"refused: {head}; {scores}"
+                                + _notes(notes), None, og, s_run, order=order, fudge=fudge,
+                                scores=(new_sum, run_sum))
+        new = _scaled(controller_matrices(self._split(block), split=True), 1.0 / og, loop1.fs)
+        state = self._state(new, window, _scaled(mats, np.ones(m), loop1.fs), notes)
+        self._pred, self._next, self._buffer = None, None, None
+        return self._update(new, True, trigger, f"accepted at once: {head}; {scores}"
+                            + _notes(notes), None, og, s_new, state=state, order=order,
+                            fudge=fudge, scores=(new_sum, run_sum), immediate=True)
 
     def _design_mode(self, pol, nv, i) -> Design:
         """``design()`` of one mode, warm-started from its running design when possible."""
@@ -809,7 +914,7 @@ class Supervisor:
         return self._update(None, False, trigger, reason, None, og, np.full(m, np.nan))
 
     def _update(self, ctrl, accepted, trigger, reason, des, og, predicted, *, state=None,
-                order=None, fudge=None, scores=(np.nan, np.nan)):
+                order=None, fudge=None, scores=(np.nan, np.nan), immediate=False):
         m = og.size
         if order is not None:
             order, fudge = np.array(order, dtype=np.int64), np.array(fudge, dtype=float)
@@ -826,23 +931,30 @@ class Supervisor:
         if state is not None:
             state.setflags(write=False)
         return Update(ctrl, state, bool(accepted), trigger, reason, des, og, self.probe,
-                      order, fudge, predicted, scores)
+                      order, fudge, predicted, scores, bool(immediate))
 
     # ------------------------------------------------------------------ drift
     def _predict(self, block, data, *, accepted=False):
         """The drift statistic's prediction for the controller ``block`` (on y / og_est),
         from its replay on the window's POL (module docstring)."""
         pred = self._prediction(block, data)
-        self._next = None
+        swap = int(round(self.latency * self.loop.fs)) + 2 * self.loop.delay
         if accepted and self._pred is not None:
             # the running controller goes on until the swap, latency later; y shows the
             # new one's residual delay frames after that
-            at = self._frames + int(round(self.latency * self.loop.fs)) + 2 * self.loop.delay
-            self._next = (pred, at)
+            self._next = (pred, self._frames + swap)
+        elif accepted:
+            self._next = None
+            self._pred, self._buffer, self._filled, self._pos = pred
+            self._skip = swap
+        elif (self._buffer is not None and pred[1] is not None
+              and pred[1].shape == self._buffer.shape):
+            # the running controller goes on: its prediction from the newer window, tested
+            # on the frames it has already run (no blind span after a refused update; a
+            # controller accepted earlier and not yet swapped in keeps its own)
+            self._pred = pred[0]
         else:
             self._pred, self._buffer, self._filled, self._pos = pred
-        self._skip = (int(round(self.latency * self.loop.fs)) + 2 * self.loop.delay
-                      if accepted and self._next is None else 0)
 
     def _prediction(self, block, data):
         """``(pred, buffer, filled, pos)`` of the drift statistic for ``block``."""
@@ -872,18 +984,28 @@ class Supervisor:
         """Feed the newest frames; True when an early (drift) update is due.
 
         When the statistic of the module docstring exceeds its threshold, the change is
-        dated to the start of the span that showed it and observe returns True: the drift
-        update that follows has too few frames since the change for a design, and re-tunes
-        the running models instead (per mode, the running model's LQG at fudges 1 to 1e5
-        times its own, and leaky integrators of gains :data:`RETUNE_GAINS`, scored on the
-        frames since the change; the guard as for a design), which stops a controller that
-        amplifies a new line within the latency. Once ``drift_wait`` seconds of frames have
-        been recorded since the change, observe returns True again, and that update, and the
-        scheduled ones after it until a whole window has passed, design from the frames
-        since the change only (a window mostly of the old conditions would give the old
-        model). Frames are counted as they are fed, and an update's window is taken to end
-        at the last frame fed (as the simulator calls them). Between an accepted update and
-        the swap (``latency``) the running controller's prediction goes on being tested.
+        dated (the most likely step in the span, ``_change_point``) and three drift updates
+        follow, each due when observe returns True:
+
+        1. at once, when the running design has a fallback (``fallback=True``, after a first
+           accepted design): the update switches to it at the next frame
+           (``Update.immediate``) if it scores better than the running controller on the
+           frames since the change (the guard's rule). A new line between the model's lines
+           is then amplified by ``FALLBACK_PEAK^2`` at most instead of the running LQG's
+           ``|E|^2`` there, during the seconds the re-tune and the design need;
+        2. ``retune_wait`` seconds after the change (the first drift update without a
+           fallback): a re-tune of the running models (per mode, the running model's LQG at
+           fudges 1 to 1e5 times its own, with and without a new line found in the frames
+           since the change, and leaky integrators of gains :data:`RETUNE_GAINS`, scored on
+           those frames; the guard as for a design);
+        3. ``drift_wait`` seconds after the change: that update, and the scheduled ones after
+           it until a whole window has passed, design from the frames since the change only
+           (a window mostly of the old conditions would give the old model).
+
+        Frames are counted as they are fed, and an update's window is taken to end at the
+        last frame fed (as the simulator calls them). Between an accepted update and the
+        swap (``latency``) the running controller's prediction goes on being tested, and
+        through a refused update (the running controller goes on) on the frames it has run.
 
         Parameters
         ----------
@@ -909,9 +1031,9 @@ class Supervisor:
         self._frames += ch.n_steps
         if self.loop is None or self._drift_due:
             return False
-        if self._pending_full:
-            if self._frames - self._onset >= self._n_wait:
-                self._pending_full, self._drift_due = False, True
+        if self._stage in ("retune", "design"):
+            if self._frames >= self._due:
+                self._drift_due = True
             return self._drift_due
         if self._pred is None:
             return False
@@ -942,9 +1064,16 @@ class Supervisor:
             threshold = cache[ch.n_steps] = scipy.stats.f.isf(alpha, nu, nu_ref)
         stat = np.mean(buf, axis=0) / sigma2
         self._stat = (stat, threshold)
-        if np.any(stat > threshold):
-            self._onset, self._drift_due = self._frames - n_span, True
-            return True
+        fired = stat > threshold
+        if np.any(fired):
+            z = np.roll(buf, -self._pos, axis=0)[:, fired] / sigma2[fired]
+            self._onset = self._frames - n_span + _change_point(np.sum(z, axis=1))
+            if self._fallback is not None:
+                self._stage, self._drift_due = "fallback", True
+            else:
+                self._stage, self._due = "retune", self._onset + self._n_retune
+                self._drift_due = self._frames >= self._due
+            return self._drift_due
         return False
 
 
@@ -1078,7 +1207,7 @@ def _new_line(pol, start, fs):
     rows before it, where it is :data:`RETUNE_LINE_CONTRAST` times that average or more;
     its power the excess over +-2 bins of the window's main lobe."""
     n = pol.shape[0] - start
-    if n < 64 or start < 2 * n:
+    if n < _LINE_MIN_FRAMES or start < 2 * n:
         return None
     size = 1 << int(math.ceil(math.log2(8 * n)))
     win = np.hanning(n)
@@ -1101,6 +1230,18 @@ def _new_line(pol, start, fs):
     if not power > 0:
         return None
     return float(f[j]), math.sqrt(power)
+
+
+def _change_point(z) -> int:
+    """The row at which the mean of ``z`` (a mean square normalised to 1 before the change)
+    most likely rose: the maximum over ``k`` of the log-likelihood ratio of a step in the
+    variance of a Gaussian series, ``(n - k) (r_k - 1 - ln r_k)``, ``r_k`` the mean of
+    ``z[k:]`` (0 where ``r_k <= 1``)."""
+    n = z.shape[0]
+    tail = np.cumsum(z[::-1])[::-1] / np.arange(n, 0, -1)
+    with np.errstate(divide="ignore"):
+        llr = np.where(tail > 1, np.arange(n, 0, -1) * (tail - 1 - np.log(tail)), 0.0)
+    return int(np.argmax(llr))
 
 
 def _one_line(exc) -> str:
