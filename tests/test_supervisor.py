@@ -5,6 +5,8 @@ and real designs with a small search (``SMALL``): an update of two modes on a 6 
 takes about a second.
 """
 
+import re
+
 import numpy as np
 import pytest
 
@@ -377,12 +379,13 @@ def test_drift_fires_on_a_line_and_stays_quiet_on_a_stationary_record(micado):
     assert len(feed(sup, up.controller, d, 1000)) == 1      # once, until an update
     sup, up = supervised()
     r = lq.simulate(up.controller, d, loop, sc.noise_var, seed=9)
-    fired, updates, running, first_designs = [], [], up.controller, sup.designs
+    fired, updates, hints, running, first_designs = [], [], [], up.controller, sup.designs
     for k in range(1000, d.shape[0] - 49, 50):
         if sup.observe(lq.Telemetry(r.measurement[k:k + 50], r.command[k:k + 50], fs=FS)):
             fired.append((k + 50) / FS)
             updates.append(sup.update(_telemetry(r, loop, slice(k + 50 - N_WINDOW, k + 50)),
                                       running))
+            hints.append(sup._retuned)
             if updates[-1].accepted:
                 running = updates[-1].controller
             if len(fired) == 3:
@@ -401,12 +404,12 @@ def test_drift_fires_on_a_line_and_stays_quiet_on_a_stationary_record(micado):
     fb_margins = lq.analysis.margins(first.controller, loop)
     assert all(g.modulus_margin >= 1 / lq.tune.FALLBACK_PEAK - 1e-9 for g in fb_margins)
     # it is the first design's model at a larger fudge: |E| <= 1.5 everywhere, and the
-    # smallest such fudge of the 10^(1/4) ladder (at the one below |E| exceeds 1.5)
+    # smallest such fudge of the 10^(1/4) ladder from the design's own (at the rung below,
+    # |E| exceeds 1.5; the first LQG's own peaks are 3.5 and 3.9)
     for i, des in enumerate(first_designs):
         assert first.fudge[i] > des.fudge and first.order[i] == des.order
         below = lq.lqg(des.model, loop, des.filter_noise_var, fudge=first.fudge[i] / 10**0.25)
-        assert (lq.analysis.margins(below, loop)[0].modulus_margin
-                < 1 / lq.tune.FALLBACK_PEAK) or first.fudge[i] / des.fudge < 1.8
+        assert lq.analysis.margins(below, loop)[0].modulus_margin < 1 / lq.tune.FALLBACK_PEAK
     # which amplifies the line less than the running LQG (measured 37 and 40 mas^2
     # against 64 and 75; the bound is 18)
     v_fb = lq.residual_variance(first.controller, new, loop, sc.noise_var)
@@ -417,6 +420,10 @@ def test_drift_fires_on_a_line_and_stays_quiet_on_a_stationary_record(micado):
     assert 10.0 + lq.tune.RETUNE_WAIT <= fired[1] <= 10.1 + lq.tune.RETUNE_WAIT + 0.1, fired
     assert second.trigger == "drift" and not second.immediate, second.reason
     assert "re-tuned on the" in second.reason and "line 11" in second.reason, second.reason
+    # the line's frequency to a quarter of the periodogram's bin of the frames since the
+    # change (194 frames: 0.64 Hz; measured 117.9 Hz on both modes)
+    freqs = [float(x) for x in re.findall(r"line ([0-9.]+) Hz", second.reason)]
+    assert len(freqs) == 2 and np.all(np.abs(np.array(freqs) - 118.0) < 0.65), freqs
     assert second.accepted, second.reason
     v_re = lq.residual_variance(second.controller, new, loop, sc.noise_var)
     assert np.all(v_re < 0.8 * v_fb), (v_re, v_fb)
@@ -426,6 +433,11 @@ def test_drift_fires_on_a_line_and_stays_quiet_on_a_stationary_record(micado):
     third = updates[2]
     assert third.trigger == "drift", third.reason
     assert "frames since the change" in third.reason, third.reason
+    # it was warm-started from the re-tune: two more states for the line, the re-tune's
+    # fudge (the warm search screens that order first)
+    for i, des in enumerate(first_designs):
+        assert hints[1][i] == (des.order + 2, second.fudge[i]), hints[1]
+        assert des.order + 2 in third.design.designs[i].candidates["order"]
     # the controller that runs after it knows the line (its own if the guard accepts it,
     # as measured, else the re-tune's): on the new conditions it beats the first LQG by far
     final = third.controller if third.accepted else second.controller
@@ -454,6 +466,25 @@ def test_change_point_dates_a_step_in_variance():
         assert np.median(err) <= 2 and np.percentile(err, 95) <= 12 and err.max() <= 32, k0
     assert 0 <= _change_point(rng.standard_normal(250) ** 2) < 250
     assert _change_point(np.full(50, 0.5)) == 0          # no rise: nothing to date
+
+
+def test_peak_rejection_is_the_inverse_modulus_margin(micado):
+    # the fallback's peak |E| (a grid of 1001 points refined between the neighbours of its
+    # largest) against analysis.margins' modulus margin (a 20 001-point grid refined by a
+    # bounded minimisation): the same peak to 1e-5, on the first LQG, its fallback and an
+    # integrator; an unstable loop's is inf
+    from lqgdesign.tune._supervisor import _peak_rejection
+    sc, _, sup, up = micado
+    loop = sc.loop
+    ctrls = [up.controller, sup._make_fallback(sup.designs)[0], lq.integrator(0.4, fs=FS)]
+    for ctrl in ctrls:
+        A, B, C, D = controller_matrices(ctrl)
+        for i, g in enumerate(lq.analysis.margins(ctrl, loop)):
+            mode = lq.controllers._base.as_statespace(
+                *lq.controllers._base.mode_matrices(A, B, C, D, i), FS)
+            np.testing.assert_allclose(_peak_rejection(mode, loop), 1 / g.modulus_margin,
+                                       rtol=1e-5)
+    assert _peak_rejection(lq.integrator(1.2, fs=FS), loop) == np.inf
 
 
 def test_a_refused_update_leaves_no_blind_span(micado):

@@ -36,7 +36,7 @@ due). An update
    (:func:`lqgdesign.controllers.transfer_state` over the window, with the probe's samples
    in it, whose phase is read off the commands: see ``Supervisor._probe_samples``);
 7. with ``fallback=True``, computes the accepted design's fallback: per mode its model at
-   the smallest larger fudge whose loop amplifies no frequency by more than
+   the smallest fudge, from its own up, whose loop amplifies no frequency by more than
    :data:`FALLBACK_PEAK` (``|E| <= 1.5``), the controller a drift detection switches to
    at once (below).
 
@@ -122,7 +122,7 @@ from .. import _validate as v
 from .._files import one_line
 from .._linsim import lsim
 from ..actuator import Actuator
-from ..analysis import margins, open_loop, replay_variance
+from ..analysis import margins, open_loop, rejection, replay_variance
 from ..analysis._closed_loop import closed_loop_matrices
 from ..analysis._split import _actuated
 from ..controllers import (
@@ -190,6 +190,10 @@ FALLBACK_PEAK = 1.5
 #: seconds of frames after a detected change before the re-tune (``retune_wait``): what the
 #: strongest new line needs to show in a periodogram (:data:`RETUNE_LINE_CONTRAST`)
 RETUNE_WAIT = 0.3
+#: points of the frequency grid on which the fallback's peak |E| is sought, and of the finer
+#: one between the neighbours of the grid's largest (an LQG's waterbed peaks are tens of Hz
+#: wide; the first grid is 0.25 Hz apart at 500 Hz, the second 0.005 Hz)
+_PEAK_GRID, _PEAK_REFINE = 1001, 101
 #: fewest frames since the change in which a re-tune looks for a new line
 _LINE_MIN_FRAMES = 64
 #: the options of :func:`design` a Supervisor may pass on (``design_options``)
@@ -446,7 +450,8 @@ class Supervisor:
         self._drift_due = False      # observe() returned True since the last update
         self._stage = None           # the next step after a change: fallback, retune, design
         self._due = None             # frame (observe's count) at which that step is due
-        self._fallback = None        # (controller, order, fudge) of the running design
+        self._fallback = None        # (block, order, fudge, time) of the running design
+        self._retuned = None         # per mode (order, fudge) of an accepted re-tune, or None
         self._next = None            # (prediction, frame) of an accepted controller
         self._frames = 0             # frames fed to observe()
         self._onset = None           # frame (observe's count) of the last change, or None
@@ -717,6 +722,7 @@ class Supervisor:
         new = _scaled(controller_matrices(self._split(block), split=True), 1.0 / og, loop1.fs)
         state = self._state(new, window, _scaled(mats, np.ones(m), loop1.fs), notes)
         self.designs = self._warm = tuple(designs)
+        self._retuned = None
         self._predict(modelled, data, accepted=True)
         self._fallback = self._make_fallback(designs) if self.fallback else None
         if self._auto_probe and self.probe is None:
@@ -726,9 +732,13 @@ class Supervisor:
 
     def _retune(self, window, mats, own, trigger, since, notes) -> Update:
         """The drift update before a design is possible: per mode, the running model's
-        LQG at fudges 1 to 1e5 times its own and leaky integrators, scored by replaying
-        the window's POL and averaging over the ``since`` frames since the change; the best
-        of each mode (the running block among them) goes to the guard. With actuators
+        LQG at fudges 1 to 1e5 times its own, with and without the strongest new line of
+        the frames since the change (``_new_line``; two dampings, two rms), and leaky
+        integrators, scored by replaying the window's POL and averaging over the ``since``
+        frames since the change; a line's frequency then refined to a quarter of the
+        periodogram's bin (the neighbours half a bin either side, at the best damping and
+        fudge). The best of each mode (the running block among them) goes to the guard; an
+        accepted line makes the next designs start from two more states. With actuators
         every candidate is split and scored with its mirrors, and the running block of a
         mode is the running split controller's (``own``, its split matrices)."""
         loop1, m, og = self.loop, self._m, self.og_est.copy()
@@ -741,37 +751,46 @@ class Supervisor:
         else:
             run_mats = controller_matrices(_scaled(own, og, loop1.fs), split=True)
         blocks, order, fudge, what = [], np.zeros(m, dtype=np.int64), np.full(m, np.nan), []
+        retuned = [None] * m
         for i in range(m):
             run_mode = (mode_matrices(*run_mats, i) if own is None
                         else _split_mode(*run_mats, i))
-            cands = [(as_statespace(*run_mode, loop1.fs), "running", 0, np.nan)]
+            cands = [(as_statespace(*run_mode, loop1.fs), "running", 0, np.nan, None)]
             des = None if self._warm is None else self._warm[i]
+            line = None
             if isinstance(des, Design):
                 line = _new_line(data[:, i], start, loop1.fs)
-                models = [(des.model, "")]
-                if line is not None:
-                    # the line's power is underestimated when the change is dated early
-                    # (its span holds frames before it): a larger rms is a candidate too
-                    models += [(des.model + DisturbanceModel.vibration(
-                        line[0], zeta, gain * line[1], fs=loop1.fs),
-                        f" + line {line[0]:.4g} Hz") for zeta in RETUNE_DAMPINGS
-                        for gain in (1.0, 4.0)]
-                for model, extra in models:
+                # the line's power is underestimated when the change is dated early (the
+                # frames since hold some before it): a larger rms is a candidate too
+                lines = [None] if line is None else [None] + [
+                    (line[0], zeta, gain * line[1]) for zeta in RETUNE_DAMPINGS
+                    for gain in (1.0, 4.0)]
+                for new in lines:
                     for k in range(0, 11):
-                        f = des.fudge * 10 ** (k / 2)
-                        try:
-                            cands.append((self._split(lqg(model, loop1, des.filter_noise_var,
-                                                          fudge=f)),
-                                          f"fudge {f:.3g}{extra}", des.order, f))
-                        except _FAULTS:
-                            continue
+                        cands += self._retune_candidate(des, new, des.fudge * 10 ** (k / 2))
             for g in RETUNE_GAINS:
                 cands.append((self._split(integrator(g, fs=loop1.fs, leak=HYBRID_LEAK)),
-                              f"integrator {g:g}", 0, np.nan))
-            scores = [float(_score(self._modelled(c), data[:, [i]], loop1, nv[i], start)[0])
-                      for c, *_ in cands]
+                              f"integrator {g:g}", 0, np.nan, None))
+
+            def score(c, i=i):
+                return float(_score(self._modelled(c), data[:, [i]], loop1, nv[i], start)[0])
+
+            scores = [score(c[0]) for c in cands]
             best = int(np.argmin(scores))
-            ctrl, label, order[i], fudge[i] = cands[best]
+            if cands[best][4] is not None:
+                # the line's frequency to a quarter of the periodogram's bin: the
+                # neighbours up to half a bin either side, at the best damping and fudge
+                freq, zeta, rms = cands[best][4]
+                step = loop1.fs / (4 * (data.shape[0] - start))
+                for j in (-2, -1, 1, 2):
+                    for c in self._retune_candidate(des, (freq + j * step, zeta, rms),
+                                                    cands[best][3]):
+                        cands.append(c)
+                        scores.append(score(c[0]))
+                best = int(np.argmin(scores))
+            ctrl, label, order[i], fudge[i], new = cands[best]
+            if new is not None:
+                retuned[i] = (int(order[i]) + 2, float(fudge[i]))     # a line: two states
             blocks.append(ctrl)
             what.append(f"mode {i} {label}")
         block = hybrid(blocks) if own is None else _split_blocks(blocks, loop1.fs)
@@ -789,37 +808,66 @@ class Supervisor:
         # no prediction for it: the window is mostly of the old conditions (the design
         # due drift_wait after the change makes the next one)
         self._pred, self._next, self._buffer = None, None, None
+        self._retuned = retuned
         return self._update(new, True, trigger, f"accepted: {head}; {scores}" + _notes(notes),
                             None, og, s_new, state=state, order=order, fudge=fudge,
                             scores=(new_sum, run_sum))
 
+    def _retune_candidate(self, des, line, fudge) -> list:
+        """``[(controller, label, order, fudge, line)]``: the LQG of the design ``des``'s
+        model, plus the line ``(freq, damping, rms)`` if not None, at ``fudge`` (split as
+        delivered); empty when it cannot be built."""
+        model, extra = des.model, ""
+        if line is not None:
+            if not 0.0 < line[0] < self.loop.fs / 2:
+                return []
+            model = model + DisturbanceModel.vibration(*line, fs=self.loop.fs)
+            extra = f" + line {line[0]:.4g} Hz"
+        try:
+            ctrl = self._split(lqg(model, self.loop, des.filter_noise_var, fudge=fudge))
+        except _FAULTS:
+            return []
+        return [(ctrl, f"fudge {fudge:.3g}{extra}", des.order, fudge, line)]
+
     def _make_fallback(self, designs):
         """``(block, order, fudge, time)``: per mode, the design's model at the smallest
-        fudge ``10^(k/4)`` times its own (``k >= 1``) whose loop has ``|E| <=``
+        fudge ``10^(k/4)`` times its own (``k >= 0``) whose loop has ``|E| <=``
         :data:`FALLBACK_PEAK` at every frequency (its modulus margin at least
         ``1 / FALLBACK_PEAK``; with ``og_range``, also stable over it), side by side; None
         when a mode has none up to ``1e5`` times its fudge. A new line is then amplified
         by at most ``FALLBACK_PEAK^2`` wherever it appears, at the cost of a larger residual
         on the modelled disturbance for the seconds until the re-tune takes over."""
-        loop1, blocks, fudges = self.loop, [], []
+        blocks, fudges = [], []
         for d in designs:
-            for k in range(1, 21):
-                f = d.fudge * 10 ** (k / 4)
-                try:
-                    c = lqg(d.model, loop1, d.filter_noise_var, fudge=f)
-                    mg = margins(self._modelled(self._split(c)), loop1)[0]
-                except _FAULTS:
-                    continue
-                robust = self.og_range is None or (mg.gain_margin_lower < self.og_range[0]
-                                                   and mg.gain_margin_upper > self.og_range[1])
-                if mg.modulus_margin * FALLBACK_PEAK >= 1 and robust:
-                    break
-            else:
+            # every other rung up to the first that meets the conditions, then the one below
+            k, hit = next(((k, r) for k in range(0, 21, 2)
+                           if (r := self._fallback_rung(d, k)) is not None), (None, None))
+            if hit is None:
                 return None
+            below = self._fallback_rung(d, k - 1) if k > 0 else None
+            c, f = below or hit
             blocks.append(c)
             fudges.append(f)
         return (hybrid(blocks), np.array([d.order for d in designs], dtype=np.int64),
                 np.array(fudges), self._frames / self.loop.fs)
+
+    def _fallback_rung(self, d, k):
+        """``(lqg, fudge)`` of the design ``d`` at fudge ``d.fudge 10^(k/4)`` when its loop
+        meets the fallback's conditions (:meth:`_make_fallback`), else None."""
+        f = d.fudge * 10 ** (k / 4)
+        try:
+            c = lqg(d.model, self.loop, d.filter_noise_var, fudge=f)
+            modelled = self._modelled(self._split(c))
+            if _peak_rejection(modelled, self.loop) > FALLBACK_PEAK:
+                return None
+            if self.og_range is not None:
+                mg = margins(modelled, self.loop)[0]
+                if not (mg.gain_margin_lower < self.og_range[0]
+                        and mg.gain_margin_upper > self.og_range[1]):
+                    return None
+        except _FAULTS:
+            return None
+        return c, f
 
     def _fall_back(self, window, mats, trigger, since, notes) -> Update:
         """The first drift update when a fallback is ready: it replaces the running
@@ -849,10 +897,16 @@ class Supervisor:
                             fudge=fudge, scores=(new_sum, run_sum), immediate=True)
 
     def _design_mode(self, pol, nv, i) -> Design:
-        """``design()`` of one mode, warm-started from its running design when possible."""
+        """``design()`` of one mode, warm-started from its running design when possible;
+        after a re-tune that added a line to it, from two more states and the re-tune's
+        fudge (a warm search does not reach that far up on its own)."""
         options = dict(self._options)
         if self._warm is not None:
             options["previous"] = self._warm[i]
+            hint = None if self._retuned is None else self._retuned[i]
+            if hint is not None and isinstance(self._warm[i], Design):
+                options["previous"] = {"order": hint[0], "horizon": self._warm[i].horizon,
+                                       "fudge": hint[1]}
         with warnings.catch_warnings():
             # the record was repaired once above; a second pass is counted there
             warnings.simplefilter("ignore", LqgDesignWarning)
@@ -1067,7 +1121,7 @@ class Supervisor:
         fired = stat > threshold
         if np.any(fired):
             z = np.roll(buf, -self._pos, axis=0)[:, fired] / sigma2[fired]
-            self._onset = self._frames - n_span + _change_point(np.sum(z, axis=1))
+            self._onset = self._frames - n_span + _change_point(np.mean(z, axis=1))
             if self._fallback is not None:
                 self._stage, self._drift_due = "fallback", True
             else:
@@ -1230,6 +1284,19 @@ def _new_line(pol, start, fs):
     if not power > 0:
         return None
     return float(f[j]), math.sqrt(power)
+
+
+def _peak_rejection(ctrl, loop) -> float:
+    """``max_f |E(f)|`` of a one-mode loop (inf if unstable): the largest on a uniform grid of
+    ``_PEAK_GRID`` points from 0 to fs/2, refined on ``_PEAK_REFINE`` between its
+    neighbours."""
+    if not closed_loop_matrices(ctrl, loop).stable:
+        return math.inf
+    f = np.linspace(0.0, loop.fs / 2, _PEAK_GRID)
+    e = np.abs(np.ravel(rejection(ctrl, loop, f)))
+    j = int(np.argmax(e))
+    fine = np.linspace(f[max(j - 1, 0)], f[min(j + 1, f.size - 1)], _PEAK_REFINE)
+    return float(max(e[j], np.max(np.abs(np.ravel(rejection(ctrl, loop, fine))))))
 
 
 def _change_point(z) -> int:
