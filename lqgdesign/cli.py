@@ -173,10 +173,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--full-search", action="store_true",
                    help="run the fine stages of the order/fudge search (slower)")
-    p.add_argument("--jobs", type=int, default=1,
-                   help="processes: with 2, the stationary cases run in a second process "
-                        "beside the night (default 1: they take a fifth of the time, and a "
-                        "second interpreter costs about as much on a loaded machine)")
+    p.add_argument("--jobs", type=int, default=min(os.cpu_count() or 1, 2),
+                   help="processes: with 2 (the default on two CPUs or more), the stationary "
+                        "cases run in a second process beside the night")
     p.add_argument("--output", default="lqgdesign_demo.png", help="figure file to write")
     p.set_defaults(run=_demo)
 

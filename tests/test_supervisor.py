@@ -450,6 +450,20 @@ def test_drift_fires_on_a_line_and_stays_quiet_on_a_stationary_record(micado):
     assert sup.update(tel, up.controller, valid=lost).trigger == "scheduled"
 
 
+def _line_switched_on(sc, rms, **options):
+    """A supervisor's first update on 6 s of integrator telemetry of the case ``sc``, and
+    the loop of its controller on the case with a 118 Hz line of ``rms`` mas per axis
+    switched on at 10 s (frame 5000)."""
+    run = lq.simulate(_integrator(), sc.d[:N_WINDOW], sc.loop, sc.noise_var, seed=2)
+    sup = Supervisor(interval=5.0, window=6.0, design_options=SMALL, **options)
+    up = sup.update(_telemetry(run, sc.loop), _integrator())
+    line = lq.DisturbanceModel.vibration(118.0, 0.001, rms, fs=FS)
+    d = sc.d.copy()
+    d[5000:] += np.column_stack([line.simulate(d.shape[0], seed=s)[:, 0]
+                                 for s in (7, 8)])[5000:]
+    return sup, up, lq.simulate(up.controller, d, sc.loop, sc.noise_var, seed=9)
+
+
 def test_change_point_dates_a_step_in_variance():
     # white Gaussian series whose variance steps from 1 to 9 at row k0 of a 250-row span
     # (50 rows after it at k0 = 200, the case of a detection in the first 0.1 s chunk):
@@ -493,14 +507,7 @@ def test_a_refused_update_leaves_no_blind_span(micado):
     # the first 0.1 s chunk, not only once a new span has filled (0.5 s)
     sc, _, _, _ = micado
     loop = sc.loop
-    run = lq.simulate(_integrator(), sc.d[:N_WINDOW], loop, sc.noise_var, seed=2)
-    sup = Supervisor(interval=5.0, window=6.0, design_options=SMALL)
-    up = sup.update(_telemetry(run, loop), _integrator())
-    line = lq.DisturbanceModel.vibration(118.0, 0.001, 4.0, fs=FS)
-    d = sc.d.copy()
-    d[5000:] += np.column_stack([line.simulate(d.shape[0], seed=s)[:, 0]
-                                 for s in (7, 8)])[5000:]
-    r = lq.simulate(up.controller, d, loop, sc.noise_var, seed=9)
+    sup, up, r = _line_switched_on(sc, 4.0)
 
     def chunk(k):
         return lq.Telemetry(r.measurement[k:k + 50], r.command[k:k + 50], fs=FS)
@@ -523,15 +530,7 @@ def test_without_fallback_the_retune_waits_for_the_new_line(micado):
     # been seen for a chunk only), which finds the line
     sc, _, _, _ = micado
     loop = sc.loop
-    run = lq.simulate(_integrator(), sc.d[:N_WINDOW], loop, sc.noise_var, seed=2)
-    sup = Supervisor(interval=5.0, window=6.0, design_options=SMALL, fallback=False,
-                     retune_wait=0.4)
-    up = sup.update(_telemetry(run, loop), _integrator())
-    line = lq.DisturbanceModel.vibration(118.0, 0.001, 2.0, fs=FS)
-    d = sc.d.copy()
-    d[5000:] += np.column_stack([line.simulate(d.shape[0], seed=s)[:, 0]
-                                 for s in (7, 8)])[5000:]
-    r = lq.simulate(up.controller, d, loop, sc.noise_var, seed=9)
+    sup, up, r = _line_switched_on(sc, 2.0, fallback=False, retune_wait=0.4)
     fired = None
     for k in range(3000, 6000, 50):
         if sup.observe(lq.Telemetry(r.measurement[k:k + 50], r.command[k:k + 50], fs=FS)):

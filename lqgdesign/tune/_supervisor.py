@@ -798,8 +798,7 @@ class Supervisor:
         new_sum, run_sum = float(np.sum(s_new)), float(np.sum(s_run))
         head = f"re-tuned on the {since} frames since the change ({', '.join(what)})"
         scores = f"score new {new_sum:.4g} vs running {run_sum:.4g}"
-        if not (np.isfinite(new_sum) and (not np.isfinite(run_sum)
-                                          or new_sum < (1 - self.margin) * run_sum)):
+        if not self._beats(new_sum, run_sum):
             return self._update(None, False, trigger, f"refused: {head}; {scores}"
                                 + _notes(notes), None, og, s_run, order=order, fudge=fudge,
                                 scores=(new_sum, run_sum))
@@ -812,6 +811,12 @@ class Supervisor:
         return self._update(new, True, trigger, f"accepted: {head}; {scores}" + _notes(notes),
                             None, og, s_new, state=state, order=order, fudge=fudge,
                             scores=(new_sum, run_sum))
+
+    def _beats(self, new_sum, run_sum) -> bool:
+        """The guard's rule on two summed scores: the new one finite and below
+        ``(1 - margin)`` times the running one (any finite one beats an unstable loop)."""
+        return bool(np.isfinite(new_sum) and (not np.isfinite(run_sum)
+                                              or new_sum < (1 - self.margin) * run_sum))
 
     def _retune_candidate(self, des, line, fudge) -> list:
         """``[(controller, label, order, fudge, line)]``: the LQG of the design ``des``'s
@@ -884,8 +889,7 @@ class Supervisor:
                 "model at fudge " + ", ".join(f"{f:.3g}" for f in fudge)
                 + f", |E| <= {FALLBACK_PEAK:g}, computed at {made:.6g} s)")
         scores = f"score new {new_sum:.4g} vs running {run_sum:.4g}"
-        if not (np.isfinite(new_sum) and (not np.isfinite(run_sum)
-                                          or new_sum < (1 - self.margin) * run_sum)):
+        if not self._beats(new_sum, run_sum):
             return self._update(None, False, trigger, f"refused: {head}; {scores}"
                                 + _notes(notes), None, og, s_run, order=order, fudge=fudge,
                                 scores=(new_sum, run_sum))
