@@ -27,8 +27,8 @@ and the mean over those settled blocks alone (mean residual over mean bound), th
 made and accepted, and each update's CPU time (one BLAS thread; the largest after the first,
 whose full search is the longest). Two optima are printed: the supervised point of the
 smallest night ratio (the benchmark's figure), and that of the smallest settled ratio, since the
-night's mean is dominated by the block in which a line appears, whose ratio depends on when
-the line comes relative to the updates as much as on the interval.
+night's mean also holds the block in which a line appears, whose ratio depends on how soon
+the drift trigger sees it as much as on the interval.
 
 Writes ``recompute_interval.csv`` (the sweep's output, one row per point, with its identity
 in ``recompute_interval.csv.json``: run again with the same options and folder, an
