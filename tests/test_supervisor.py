@@ -524,6 +524,41 @@ def test_a_refused_update_leaves_no_blind_span(micado):
     assert sup.update(_telemetry(r, loop, slice(2050, 5050)), up.controller).immediate
 
 
+def test_the_steps_after_a_detection_survive_a_skipped_window(micado):
+    # the re-tune's window has a lost frame: that update is skipped, and the re-tune is due
+    # again at the next chunk (the fallback running meanwhile); the drift design is then
+    # due drift_wait after the change. A detection drops the predictions of before the
+    # change: the drift design's own (from the frames since the change) replaces them, and
+    # nothing is tested until it has taken over (latency 1 s), although the recorded loop
+    # still amplifies the line (the old prediction would fire at once)
+    sc, _, _, _ = micado
+    loop = sc.loop
+    sup, up, r = _line_switched_on(sc, 4.0, latency=1.0)
+
+    def fed(k):
+        return sup.observe(lq.Telemetry(r.measurement[k:k + 50], r.command[k:k + 50],
+                                        fs=FS))
+
+    def window(end):
+        return _telemetry(r, loop, slice(end - N_WINDOW, end))
+
+    k = next(k for k in range(3000, 6000, 50) if fed(k)) + 50
+    assert sup.update(window(k), up.controller).immediate
+    assert sup._pred is None and sup._next is None
+    k = next(k for k in range(k, 7000, 50) if fed(k)) + 50
+    lost = np.ones(N_WINDOW, dtype=bool)
+    lost[-10] = False
+    skipped = sup.update(window(k), up.controller, valid=lost)
+    assert not skipped.accepted and "lost frame" in skipped.reason
+    assert fed(k) and "re-tuned on the" in sup.update(window(k + 50), up.controller).reason
+    k = next(k for k in range(k + 50, 8000, 50) if fed(k)) + 50
+    assert abs((k - 3000 - sup._onset) / FS - lq.tune.DRIFT_WAIT) <= 0.1, k   # fed from 3000
+    drift_design = sup.update(window(k), up.controller)
+    assert "frames since the change" in drift_design.reason and drift_design.accepted
+    assert sup._pred is not None                # predicted from the frames since the change
+    assert not any(fed(j) for j in range(k, k + 500, 50))
+
+
 def test_without_fallback_the_retune_waits_for_the_new_line(micado):
     # fallback=False: the detection is the same, and the first drift update is the re-tune,
     # due retune_wait after the change's date (not at the detection, when the line has
@@ -539,7 +574,8 @@ def test_without_fallback_the_retune_waits_for_the_new_line(micado):
     assert fired is not None and 5000 + 0.4 * FS <= fired <= 5000 + 0.6 * FS, fired
     retune = sup.update(_telemetry(r, loop, slice(fired - N_WINDOW, fired)), up.controller)
     assert not retune.immediate and "re-tuned on the" in retune.reason, retune.reason
-    assert "line 11" in retune.reason, retune.reason
+    freqs = [float(x) for x in re.findall(r"line ([0-9.]+) Hz", retune.reason)]
+    assert freqs and np.all(np.abs(np.array(freqs) - 118.0) < 1.0), retune.reason
     with pytest.raises(LqgDesignError, match="fallback"):
         Supervisor(interval=5.0, window=6.0, fallback=1)
     with pytest.raises(LqgDesignError, match="retune_wait"):

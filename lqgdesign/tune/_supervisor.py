@@ -82,9 +82,10 @@ record stay below ``drift_rate`` per hour (tests of overlapping spans are positi
 correlated, which makes the bound loose). After an update, no test runs until a full span
 of frames recorded under the controller of the prediction has been seen (the running
 controller's prediction is kept until the swap, ``latency`` after an accepted update);
-after it fires, none until the next update. An update that is refused leaves the running
-controller, and the frames it has run are kept: only its prediction is renewed from the
-newer window. The change is dated by the most likely step in the span's normalised mean
+after it fires, none until a controller designed after the change has a prediction (those
+of before are dropped). An update that is refused leaves the running controller, and the
+frames it has run are kept (rescaled when the og estimate changes): only its prediction is
+renewed from the newer window. The change is dated by the most likely step in the span's normalised mean
 square (``_change_point``, the likelihood ratio of a step in a Gaussian variance), not to
 the span's start. What follows a detection is described in :meth:`Supervisor.observe`:
 
@@ -236,7 +237,7 @@ class Update:
         not split, with ``actuators``):
         the :class:`Design` of a one-mode loop, a :class:`HybridDesign` whose every mode is
         under LQG for several modes; None when no design was made (a skipped window, a
-        failed design, a drift re-tune).
+        failed design, a drift re-tune, a fallback).
     og_est : (n_modes,) array
         The optical-gain estimate the POL was reconstructed with (and the new controller
         scaled by).
@@ -255,7 +256,8 @@ class Update:
     scores : (2,) array
         The two sums the guard compared, ``(new, running)``: the held-out replay scores of
         the new and of the running controller on the window, summed over the modes (the
-        numbers of ``reason``; for a drift re-tune, over the frames since the change);
+        numbers of ``reason``; for a drift re-tune or a fallback, over the frames since the
+        change);
         NaN where unknown (no new controller was made: a skipped window, a failed design;
         both for a skipped window), inf for a controller whose loop is unstable on the
         window.
@@ -324,8 +326,8 @@ class Supervisor:
         computed at every accepted design, step 7 of the module docstring). False: the
         running controller stays until the re-tune takes over.
     retune_wait : float
-        Seconds of frames after a detected change before the re-tune is due (> 0; at least
-        64 frames, at most ``drift_wait``).
+        Seconds of frames after a detected change before the re-tune is due (> 0; taken as
+        64 frames at least, and ``drift_wait`` at most).
     design_options : mapping, optional
         Options passed to every :func:`design` (keys among ``orders``, ``fudges``,
         ``method``, ``refine``, ``holdout``, ``fine``, ``og_range``), e.g. a small search.
@@ -450,7 +452,7 @@ class Supervisor:
         self._drift_due = False      # observe() returned True since the last update
         self._stage = None           # the next step after a change: fallback, retune, design
         self._due = None             # frame (observe's count) at which that step is due
-        self._fallback = None        # (block, order, fudge, time) of the running design
+        self._fallback = None        # (block, order, fudge, update) of the running design
         self._retuned = None         # per mode (order, fudge) of an accepted re-tune, or None
         self._next = None            # (prediction, frame) of an accepted controller
         self._frames = 0             # frames fed to observe()
@@ -519,17 +521,22 @@ class Supervisor:
         fs, delay = self.loop.fs, self.loop.delay
         mats, own = self._running(controller, fs, m)
         n = min(telemetry.n_steps, self._n_window)
-        notes, quick = [], None
+        notes, quick, since = [], None, None
         if self._onset is not None:
             since = self._frames - self._onset
             if since >= n:
-                self._onset = None           # a whole window since the change
-            elif since >= DESIGN_MIN_STEPS + delay:
+                self._onset = since = None   # a whole window since the change
+        # the steps after a detection (observe): the fallback at once, the re-tune, then
+        # the design from the frames since the change; a scheduled update in between
+        # leaves them due
+        fallback = (trigger == "drift" and self._stage == "fallback" and since is not None
+                    and self._fallback is not None)
+        if since is not None and not fallback:
+            if since >= DESIGN_MIN_STEPS + delay:
                 n = since
                 notes.append(f"designed from the {n} frames since the change")
             elif trigger == "drift":
                 quick = since
-        stage, self._stage = self._stage, None
         y = telemetry.measurements.reshape(telemetry.n_steps, m)[-n:]
         u = telemetry.commands.reshape(telemetry.n_steps, m)[-n:]
         mask = mask[-n:]
@@ -545,17 +552,18 @@ class Supervisor:
                 "a design needs: window skipped, running controller kept")
         window = Telemetry(y, u, fs=fs, delay=delay)
         try:
-            if quick is not None and stage == "fallback" and self._fallback is not None:
+            if fallback:
                 # just detected: the fallback computed with the running design, at once;
                 # the re-tune once retune_wait of frames show the new conditions
                 self._stage, self._due = "retune", self._onset + self._n_retune
-                return self._fall_back(window, mats, trigger, quick, notes)
+                return self._fall_back(window, mats, trigger, since, notes)
             if quick is not None:
                 # too few frames since the change for a design: re-tune the running
                 # models now, re-design once drift_wait has passed (observe)
                 self._stage, self._due = "design", self._onset + self._n_wait
                 return self._retune(window, mats, own, trigger, quick, notes)
-            self._due = None
+            if trigger == "drift" or since == n:
+                self._stage = self._due = None      # the last step after a detection
             self._estimate_og(window, notes)
             return self._redesign(window, mats, trigger, notes)
         except _FAULTS as exc:
@@ -649,8 +657,11 @@ class Supervisor:
             return
         og, std = np.asarray(est.og), np.asarray(est.std)
         good = np.isfinite(og) & (og > 0) & (std <= OG_MAX_REL_STD * np.abs(og))
-        new = np.where(good, og, self.og_est)
-        self.og_est = np.clip(new, 1e-3, 1e3)
+        new = np.clip(np.where(good, og, self.og_est), 1e-3, 1e3)
+        if self._buffer is not None:
+            # the drift statistic's rows are of y / og_est: in the new estimate's units
+            self._buffer *= (self.og_est / new) ** 2
+        self.og_est = new
         notes.append("og " + ", ".join(f"{g:.4g}+-{s:.2g}" + ("" if ok else " (not used)")
                                        for g, s, ok in zip(og, std, good, strict=True)))
 
@@ -724,7 +735,8 @@ class Supervisor:
         self.designs = self._warm = tuple(designs)
         self._retuned = None
         self._predict(modelled, data, accepted=True)
-        self._fallback = self._make_fallback(designs) if self.fallback else None
+        self._fallback = (self._make_fallback(designs) if self.fallback and self.drift
+                          else None)
         if self._auto_probe and self.probe is None:
             self._choose_probe(block, designs, nv, notes)
         return self._update(new, True, trigger, why + _notes(notes), des, og, s_new,
@@ -835,7 +847,7 @@ class Supervisor:
         return [(ctrl, f"fudge {fudge:.3g}{extra}", des.order, fudge, line)]
 
     def _make_fallback(self, designs):
-        """``(block, order, fudge, time)``: per mode, the design's model at the smallest
+        """``(block, order, fudge, update)``: per mode, the design's model at the smallest
         fudge ``10^(k/4)`` times its own (``k >= 0``) whose loop has ``|E| <=``
         :data:`FALLBACK_PEAK` at every frequency (its modulus margin at least
         ``1 / FALLBACK_PEAK``; with ``og_range``, also stable over it), side by side; None
@@ -854,7 +866,7 @@ class Supervisor:
             blocks.append(c)
             fudges.append(f)
         return (hybrid(blocks), np.array([d.order for d in designs], dtype=np.int64),
-                np.array(fudges), self._frames / self.loop.fs)
+                np.array(fudges), self.n_updates)
 
     def _fallback_rung(self, d, k):
         """``(lqg, fudge)`` of the design ``d`` at fudge ``d.fudge 10^(k/4)`` when its loop
@@ -887,7 +899,7 @@ class Supervisor:
         new_sum, run_sum = float(np.sum(s_new)), float(np.sum(s_run))
         head = (f"fallback on the {since} frames since the change (the running design's "
                 "model at fudge " + ", ".join(f"{f:.3g}" for f in fudge)
-                + f", |E| <= {FALLBACK_PEAK:g}, computed at {made:.6g} s)")
+                + f", |E| <= {FALLBACK_PEAK:g}, computed at update {made})")
         scores = f"score new {new_sum:.4g} vs running {run_sum:.4g}"
         if not self._beats(new_sum, run_sum):
             return self._update(None, False, trigger, f"refused: {head}; {scores}"
@@ -1024,7 +1036,7 @@ class Supervisor:
         if not cl.stable:
             return none
         yr = lsim(*cl.block("y", "d"), data)[data.shape[0] // 4:]
-        if yr.shape[0] < 4 * n_span:
+        if yr.shape[0] < 2 * n_span:
             return none
         sigma2 = np.mean(yr**2, axis=0)
         if not np.all(np.isfinite(sigma2) & (sigma2 > 0)):
@@ -1089,7 +1101,8 @@ class Supervisor:
         self._frames += ch.n_steps
         if self.loop is None or self._drift_due:
             return False
-        if self._stage in ("retune", "design"):
+        if self._stage is not None:
+            # a step after a detection is due (again, if its window was skipped)
             if self._frames >= self._due:
                 self._drift_due = True
             return self._drift_due
@@ -1126,11 +1139,13 @@ class Supervisor:
         if np.any(fired):
             z = np.roll(buf, -self._pos, axis=0)[:, fired] / sigma2[fired]
             self._onset = self._frames - n_span + _change_point(np.mean(z, axis=1))
+            # the predictions were of the conditions before the change
+            self._pred = self._buffer = self._next = None
             if self._fallback is not None:
-                self._stage, self._drift_due = "fallback", True
+                self._stage, self._due = "fallback", self._frames
             else:
                 self._stage, self._due = "retune", self._onset + self._n_retune
-                self._drift_due = self._frames >= self._due
+            self._drift_due = self._frames >= self._due
             return self._drift_due
         return False
 
