@@ -87,7 +87,8 @@ of before are dropped). An update that is refused leaves the running controller,
 frames it has run are kept (rescaled when the og estimate changes): only its prediction is
 renewed from the newer window. The change is dated by the most likely step in the span's
 normalised mean square (``_change_point``, the likelihood ratio of a step in a Gaussian
-variance), not to the span's start. What follows a detection is described in :meth:`Supervisor.observe`:
+variance), not to the span's start. What follows a detection is described in
+:meth:`Supervisor.observe`:
 
 1. the fallback of the running design, at once (``Update.immediate``: it was computed at
    that design's update, so it needs no computing time), if it scores better than the
