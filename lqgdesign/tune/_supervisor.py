@@ -770,7 +770,6 @@ class Supervisor:
                         else _split_mode(*run_mats, i))
             cands = [(as_statespace(*run_mode, loop1.fs), "running", 0, np.nan, None)]
             des = None if self._warm is None else self._warm[i]
-            line = None
             if isinstance(des, Design):
                 line = _new_line(data[:, i], start, loop1.fs)
                 # the line's power is underestimated when the change is dated early (the
@@ -778,9 +777,9 @@ class Supervisor:
                 lines = [None] if line is None else [None] + [
                     (line[0], zeta, gain * line[1]) for zeta in RETUNE_DAMPINGS
                     for gain in (1.0, 4.0)]
+                ladder = [des.fudge * 10 ** (k / 2) for k in range(11)]
                 for new in lines:
-                    for k in range(0, 11):
-                        cands += self._retune_candidate(des, new, des.fudge * 10 ** (k / 2))
+                    cands += self._retune_candidates(des, new, ladder)
             for g in RETUNE_GAINS:
                 cands.append((self._split(integrator(g, fs=loop1.fs, leak=HYBRID_LEAK)),
                               f"integrator {g:g}", 0, np.nan, None))
@@ -796,8 +795,8 @@ class Supervisor:
                 freq, zeta, rms = cands[best][4]
                 step = loop1.fs / (4 * (data.shape[0] - start))
                 for j in (-2, -1, 1, 2):
-                    for c in self._retune_candidate(des, (freq + j * step, zeta, rms),
-                                                    cands[best][3]):
+                    for c in self._retune_candidates(des, (freq + j * step, zeta, rms),
+                                                     [cands[best][3]]):
                         cands.append(c)
                         scores.append(score(c[0]))
                 best = int(np.argmin(scores))
@@ -831,21 +830,24 @@ class Supervisor:
         return bool(np.isfinite(new_sum) and (not np.isfinite(run_sum)
                                               or new_sum < (1 - self.margin) * run_sum))
 
-    def _retune_candidate(self, des, line, fudge) -> list:
-        """``[(controller, label, order, fudge, line)]``: the LQG of the design ``des``'s
-        model, plus the line ``(freq, damping, rms)`` if not None, at ``fudge`` (split as
-        delivered); empty when it cannot be built."""
+    def _retune_candidates(self, des, line, fudges) -> list:
+        """``[(controller, label, order, fudge, line)]``: the LQGs of the design ``des``'s
+        model, plus the line ``(freq, damping, rms)`` if not None, at each of ``fudges``
+        (split as delivered), those that can be built."""
         model, extra = des.model, ""
         if line is not None:
             if not 0.0 < line[0] < self.loop.fs / 2:
                 return []
             model = model + DisturbanceModel.vibration(*line, fs=self.loop.fs)
             extra = f" + line {line[0]:.4g} Hz"
-        try:
-            ctrl = self._split(lqg(model, self.loop, des.filter_noise_var, fudge=fudge))
-        except _FAULTS:
-            return []
-        return [(ctrl, f"fudge {fudge:.3g}{extra}", des.order, fudge, line)]
+        out = []
+        for fudge in fudges:
+            try:
+                ctrl = self._split(lqg(model, self.loop, des.filter_noise_var, fudge=fudge))
+            except _FAULTS:
+                continue
+            out.append((ctrl, f"fudge {fudge:.3g}{extra}", des.order, fudge, line))
+        return out
 
     def _make_fallback(self, designs):
         """``(block, order, fudge, update)``: per mode, the design's model at the smallest
