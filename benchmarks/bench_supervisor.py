@@ -14,9 +14,9 @@ against issue 17's targets, each printed with its numbers side by side in one ru
     minimises the mean residual since the residual variance is linear in the spectrum).
     Also run on nights not seen while building the supervisor: another seed, and a night
     whose events come at other times (a gust from 55 s, a 143 Hz line on at 85 s); with
-    ``--more-nights``, six more (``more_nights``: lines appearing below, between and above
-    the default lines, weak, slow, two at once, after a seeing change, after a line
-    switched off), not seen while building the drift fallback.
+    ``--more-nights``, six more (``more_nights``: lines appearing between and above the
+    default lines, weak, slow, two at once, after a seeing change, after a line switched
+    off), not seen while building the drift fallback.
 (b) Optical gain drifting 1 -> 2 (``micado_night("og-drift")``), ``probe="auto"``: no
     divergence, every block from 30 s within 1.25 x the og-aware frozen bound; beside it the
     nominal LQG and the LQG robust over og (0.5, 2) designed once from the first 30 s.
