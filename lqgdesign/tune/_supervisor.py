@@ -807,28 +807,36 @@ class Supervisor:
             what.append(f"mode {i} {label}")
         block = hybrid(blocks) if own is None else _split_blocks(blocks, loop1.fs)
         s_new = _score(self._modelled(block), data, loop1, nv, start)
-        new_sum, run_sum = float(np.sum(s_new)), float(np.sum(s_run))
         head = f"re-tuned on the {since} frames since the change ({', '.join(what)})"
+        upd = self._quick_update(block, s_new, s_run, head, window, mats, trigger, og, order,
+                                 fudge, notes)
+        if upd.accepted:
+            self._retuned = retuned
+        return upd
+
+    def _quick_update(self, block, s_new, s_run, head, window, mats, trigger, og, order,
+                      fudge, notes, *, immediate=False) -> Update:
+        """The guard and the update of a drift step's controller ``block`` (as delivered,
+        on ``y / og``), whose scores ``s_new`` on the frames since the change beat the
+        running one's ``s_run`` if their sum is finite and below ``(1 - margin)`` times
+        theirs (any finite one beats an unstable loop). Accepted, it gets its state for the
+        bumpless swap and no drift prediction (the window is mostly of the old conditions:
+        the design due drift_wait after the change makes the next one)."""
+        new_sum, run_sum = float(np.sum(s_new)), float(np.sum(s_run))
         scores = f"score new {new_sum:.4g} vs running {run_sum:.4g}"
-        if not self._beats(new_sum, run_sum):
+        if not (np.isfinite(new_sum) and (not np.isfinite(run_sum)
+                                          or new_sum < (1 - self.margin) * run_sum)):
             return self._update(None, False, trigger, f"refused: {head}; {scores}"
                                 + _notes(notes), None, og, s_run, order=order, fudge=fudge,
                                 scores=(new_sum, run_sum))
-        new = _scaled(controller_matrices(block, split=True), 1.0 / og, loop1.fs)
-        state = self._state(new, window, _scaled(mats, np.ones(m), loop1.fs), notes)
-        # no prediction for it: the window is mostly of the old conditions (the design
-        # due drift_wait after the change makes the next one)
+        fs = self.loop.fs
+        new = _scaled(controller_matrices(block, split=True), 1.0 / og, fs)
+        state = self._state(new, window, _scaled(mats, np.ones(self._m), fs), notes)
         self._pred, self._next, self._buffer = None, None, None
-        self._retuned = retuned
-        return self._update(new, True, trigger, f"accepted: {head}; {scores}" + _notes(notes),
+        verdict = "accepted at once" if immediate else "accepted"
+        return self._update(new, True, trigger, f"{verdict}: {head}; {scores}" + _notes(notes),
                             None, og, s_new, state=state, order=order, fudge=fudge,
-                            scores=(new_sum, run_sum))
-
-    def _beats(self, new_sum, run_sum) -> bool:
-        """The guard's rule on two summed scores: the new one finite and below
-        ``(1 - margin)`` times the running one (any finite one beats an unstable loop)."""
-        return bool(np.isfinite(new_sum) and (not np.isfinite(run_sum)
-                                              or new_sum < (1 - self.margin) * run_sum))
+                            scores=(new_sum, run_sum), immediate=immediate)
 
     def _retune_candidates(self, des, line, fudges) -> list:
         """``[(controller, label, order, fudge, line)]``: the LQGs of the design ``des``'s
@@ -893,27 +901,18 @@ class Supervisor:
         """The first drift update when a fallback is ready: it replaces the running
         controller at once if it scores better on the ``since`` frames since the change
         (the guard's rule); its state for the bumpless swap as for any update."""
-        loop1, m, og = self.loop, self._m, self.og_est.copy()
+        loop1, og = self.loop, self.og_est.copy()
         data, nv, _ = self._window_pol(window, og)
         start = max(data.shape[0] - max(since, 1), 0)
         s_run = _score(_scaled(mats, og, loop1.fs), data, loop1, nv, start)
         block, order, fudge, made = self._fallback
-        s_new = _score(self._modelled(self._split(block)), data, loop1, nv, start)
-        new_sum, run_sum = float(np.sum(s_new)), float(np.sum(s_run))
+        block = self._split(block)
+        s_new = _score(self._modelled(block), data, loop1, nv, start)
         head = (f"fallback on the {since} frames since the change (the running design's "
                 "model at fudge " + ", ".join(f"{f:.3g}" for f in fudge)
                 + f", |E| <= {FALLBACK_PEAK:g}, computed at update {made})")
-        scores = f"score new {new_sum:.4g} vs running {run_sum:.4g}"
-        if not self._beats(new_sum, run_sum):
-            return self._update(None, False, trigger, f"refused: {head}; {scores}"
-                                + _notes(notes), None, og, s_run, order=order, fudge=fudge,
-                                scores=(new_sum, run_sum))
-        new = _scaled(controller_matrices(self._split(block), split=True), 1.0 / og, loop1.fs)
-        state = self._state(new, window, _scaled(mats, np.ones(m), loop1.fs), notes)
-        self._pred, self._next, self._buffer = None, None, None
-        return self._update(new, True, trigger, f"accepted at once: {head}; {scores}"
-                            + _notes(notes), None, og, s_new, state=state, order=order,
-                            fudge=fudge, scores=(new_sum, run_sum), immediate=True)
+        return self._quick_update(block, s_new, s_run, head, window, mats, trigger, og, order,
+                                  fudge, notes, immediate=True)
 
     def _design_mode(self, pol, nv, i) -> Design:
         """``design()`` of one mode, warm-started from its running design when possible;
