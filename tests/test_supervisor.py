@@ -393,9 +393,10 @@ def test_drift_fires_on_a_line_and_stays_quiet_on_a_stationary_record(micado):
     psd = sc.total_psd()
     new = lq.models.Psd(psd.freqs, psd.values + line.psd(psd.freqs).reshape(-1, 1), FS)
     v_old = lq.residual_variance(up.controller, new, loop, sc.noise_var)
-    # detected in the first 0.1 s chunk of the line, and dated to its onset (frame 5000)
-    # to within a chunk by the change point of the span
-    assert fired[0] == 10.1, fired
+    # detected within 0.2 s of the line (measured in its first 0.1 s chunk, the statistic
+    # 1.2 % above the threshold there, so the next chunk is allowed), and dated to its
+    # onset (frame 5000) to within a chunk by the change point of the span
+    assert 10.0 < fired[0] <= 10.2, fired
     assert abs(sup._onset - 4000) <= 50, sup._onset        # observe counts from frame 1000
     # the first drift update: the fallback, at once (computed with the first design)
     first = updates[0]
