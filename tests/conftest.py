@@ -5,13 +5,28 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import os
 import sys
 from pathlib import Path
 
-import numpy as np
-import pytest
+# One BLAS thread per test process: pytest-xdist runs a worker on every CPU, and each
+# worker's OpenBLAS threads would oversubscribe the cores (on two cores the suite ran 2.4
+# times slower with two threads per worker). Set before numpy loads its BLAS, so that the
+# processes the tests start (the command line, Dask workers) inherit it; a value given in
+# the environment is kept.
+_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+_GIVEN = [v for v in _THREADS if v in os.environ]
+for _var in _THREADS:
+    os.environ.setdefault(_var, "1")
 
-import lqgdesign as lq
+import numpy as np  # noqa: E402  (after the thread setting above)
+import pytest  # noqa: E402
+from threadpoolctl import threadpool_limits  # noqa: E402
+
+import lqgdesign as lq  # noqa: E402
+
+if not _GIVEN:
+    threadpool_limits(limits=1)        # in case a plugin loaded numpy before this file
 
 REFERENCE = Path(__file__).parent / "data" / "reference_loop_cases.json"
 
