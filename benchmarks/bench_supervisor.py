@@ -113,7 +113,7 @@ def _line_on(freq, t, rms, *, ramp=0.1, damping=None):
 
 def more_nights():
     """Six nights of other events, as ``(name, night)`` (seeds 11 to 16), each with the
-    default night's drifting fan and gust: a 7 mas line at 35 Hz (below the 60 Hz line)
+    default night's drifting fan and gust: a 7 mas line at 35 Hz (between the 20 and 60 Hz lines)
     from 63.3 s; a weak one (3 mas) at 150 Hz from 77.7 s; a 90 Hz line of damping 0.005
     ramping over 1 s from 61.7 s; the atmosphere 1.5 times stronger from 50 to 55 s, then a
     230 Hz line (above the 200 Hz one) at 92.2 s; two 5 mas lines, 125 and 170 Hz, at

@@ -10,14 +10,14 @@ import sys
 from pathlib import Path
 
 # One BLAS thread per test process: pytest-xdist runs a worker on every CPU, and each
-# worker's OpenBLAS threads would oversubscribe the cores (on two cores the suite ran 2.4
-# times slower with two threads per worker). Set before numpy loads its BLAS, so that the
-# processes the tests start (the command line, Dask workers) inherit it; a value given in
-# the environment is kept.
+# worker's OpenBLAS threads would oversubscribe the cores (on two cores the whole suite took
+# 1.7 times as long with two threads per worker). Set before numpy loads its BLAS, so that
+# the processes the tests start (the command line, Dask workers) inherit it; when any of
+# these is given in the environment, none is set (OpenBLAS reads its own before OMP's).
 _THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 _GIVEN = [v for v in _THREADS if v in os.environ]
-for _var in _THREADS:
-    os.environ.setdefault(_var, "1")
+if not _GIVEN:
+    os.environ.update(dict.fromkeys(_THREADS, "1"))
 
 import numpy as np  # noqa: E402  (after the thread setting above)
 import pytest  # noqa: E402
