@@ -214,12 +214,14 @@ def test_variances_block_by_block_are_the_dense_ones(group):
     np.testing.assert_allclose(func(ctrl, psd, loop, nv), want, rtol=1e-10)
     # the model: the whole loop driven by the model, its Stein equation solved directly
     # (Kronecker form, as each block's is); the dense route's own solver (bilinear, for
-    # more than 10 states) is off by 2e-10 on the 0.7 Hz mode, whose poles are at 0.994
+    # more than 10 states) is off by 2e-10 on the 0.7 Hz mode, whose poles are at 0.994.
+    # Those poles also make the two Kronecker solves differ by 2e-10 with OpenBLAS's
+    # Sandybridge kernels (5e-11 with Haswell's): 1e-8 leaves a margin for other machines
     A, B, C, D = cl.driven_by(model, outputs=(cl.C[rows], cl.D[rows]))
     W = np.diag(np.concatenate([np.ones(model.B.shape[1]), nv]))
     X = sla.solve_discrete_lyapunov(A, B @ W @ B.T, method="direct")
     want = np.diag(C @ X @ C.T + D @ W @ D.T)
-    np.testing.assert_allclose(func(ctrl, model, loop, nv), want, rtol=1e-10)
+    np.testing.assert_allclose(func(ctrl, model, loop, nv), want, rtol=1e-8)
     np.testing.assert_allclose(_output_variance(cl, cl.C[rows], cl.D[rows], model, nv), want,
                                rtol=1e-9)
 
