@@ -711,15 +711,13 @@ class Supervisor:
         rule = f"(accept if new < (1 - {self.margin:g}) running)"
         if not np.isfinite(new_sum):
             ok, why = False, f"refused: the new controller is unstable on the window; {scores}"
-        elif np.isfinite(run_sum) and not new_sum < (1 - self.margin) * run_sum:
+        elif not self._beats(new_sum, run_sum):
             ok, why = False, f"refused: held-out score {scores} {rule}"
         else:
             ok, why = True, f"accepted: held-out score {scores} {rule}"
         if ok and self.og_range is not None:
             lo, hi = self.og_range
-            mg = margins(modelled, loop1)
-            low = max(g.gain_margin_lower for g in mg)
-            high = min(g.gain_margin_upper for g in mg)
+            low, high = _stable_og(modelled, loop1)
             if not (low < lo and high > hi):
                 ok, why = False, (f"refused: stable for og / og_est in ({low:.3g}, "
                                   f"{high:.3g}), not over og_range ({lo:g}, {hi:g}); {scores}")
@@ -817,15 +815,13 @@ class Supervisor:
     def _quick_update(self, block, s_new, s_run, head, window, mats, trigger, og, order,
                       fudge, notes, *, immediate=False) -> Update:
         """The guard and the update of a drift step's controller ``block`` (as delivered,
-        on ``y / og``), whose scores ``s_new`` on the frames since the change beat the
-        running one's ``s_run`` if their sum is finite and below ``(1 - margin)`` times
-        theirs (any finite one beats an unstable loop). Accepted, it gets its state for the
+        on ``y / og``), accepted when its scores ``s_new`` on the frames since the change
+        beat the running one's ``s_run`` (:meth:`_beats`). Accepted, it gets its state for the
         bumpless swap and no drift prediction (the window is mostly of the old conditions:
         the design due drift_wait after the change makes the next one)."""
         new_sum, run_sum = float(np.sum(s_new)), float(np.sum(s_run))
         scores = f"score new {new_sum:.4g} vs running {run_sum:.4g}"
-        if not (np.isfinite(new_sum) and (not np.isfinite(run_sum)
-                                          or new_sum < (1 - self.margin) * run_sum)):
+        if not self._beats(new_sum, run_sum):
             return self._update(None, False, trigger, f"refused: {head}; {scores}"
                                 + _notes(notes), None, og, s_run, order=order, fudge=fudge,
                                 scores=(new_sum, run_sum))
@@ -837,6 +833,12 @@ class Supervisor:
         return self._update(new, True, trigger, f"{verdict}: {head}; {scores}" + _notes(notes),
                             None, og, s_new, state=state, order=order, fudge=fudge,
                             scores=(new_sum, run_sum), immediate=immediate)
+
+    def _beats(self, new_sum, run_sum) -> bool:
+        """The guard's rule on summed scores: the new one finite and below ``(1 - margin)``
+        times the running one's (any finite one beats an unstable loop)."""
+        return bool(np.isfinite(new_sum) and (not np.isfinite(run_sum)
+                                              or new_sum < (1 - self.margin) * run_sum))
 
     def _retune_candidates(self, des, line, fudges) -> list:
         """``[(controller, label, order, fudge, line)]``: the LQGs of the design ``des``'s
@@ -889,9 +891,8 @@ class Supervisor:
             if _peak_rejection(modelled, self.loop) > FALLBACK_PEAK:
                 return None
             if self.og_range is not None:
-                mg = margins(modelled, self.loop)[0]
-                if not (mg.gain_margin_lower < self.og_range[0]
-                        and mg.gain_margin_upper > self.og_range[1]):
+                low, high = _stable_og(modelled, self.loop)
+                if not (low < self.og_range[0] and high > self.og_range[1]):
                     return None
         except _FAULTS:
             return None
@@ -1305,6 +1306,13 @@ def _new_line(pol, start, fs):
     if not power > 0:
         return None
     return float(f[j]), math.sqrt(power)
+
+
+def _stable_og(ctrl, loop) -> tuple[float, float]:
+    """``(low, high)``: the og / og_est interval over which every mode's loop is stable
+    (:func:`lqgdesign.analysis.margins`' gain margins)."""
+    mg = margins(ctrl, loop)
+    return max(g.gain_margin_lower for g in mg), min(g.gain_margin_upper for g in mg)
 
 
 def _peak_rejection(ctrl, loop) -> float:
