@@ -28,6 +28,11 @@ def _telemetry(run, loop, sl=slice(None)):
     return lq.Telemetry(run.measurement[sl], run.command[sl], fs=loop.fs, delay=loop.delay)
 
 
+def _chunk(run, k):
+    """The 0.1 s of ``run`` from frame ``k``, as the simulator feeds ``observe``."""
+    return lq.Telemetry(run.measurement[k:k + 50], run.command[k:k + 50], fs=FS)
+
+
 @pytest.fixture(scope="module")
 def micado():
     """20 s of the MICADO case, 6 s of it under the integrator, and the first update."""
@@ -361,8 +366,7 @@ def test_drift_fires_on_a_line_and_stays_quiet_on_a_stationary_record(micado):
         r = lq.simulate(ctrl, d, loop, sc.noise_var, seed=9)
         fired = []
         for k in range(start, d.shape[0] - 49, 50):
-            if sup.observe(lq.Telemetry(r.measurement[k:k + 50], r.command[k:k + 50],
-                                        fs=FS)):
+            if sup.observe(_chunk(r, k)):
                 fired.append((k + 50) / FS)
         return fired
 
@@ -381,7 +385,7 @@ def test_drift_fires_on_a_line_and_stays_quiet_on_a_stationary_record(micado):
     r = lq.simulate(up.controller, d, loop, sc.noise_var, seed=9)
     fired, updates, hints, running, first_designs = [], [], [], up.controller, sup.designs
     for k in range(1000, d.shape[0] - 49, 50):
-        if sup.observe(lq.Telemetry(r.measurement[k:k + 50], r.command[k:k + 50], fs=FS)):
+        if sup.observe(_chunk(r, k)):
             fired.append((k + 50) / FS)
             updates.append(sup.update(_telemetry(r, loop, slice(k + 50 - N_WINDOW, k + 50)),
                                       running))
@@ -510,16 +514,13 @@ def test_a_refused_update_leaves_no_blind_span(micado):
     loop = sc.loop
     sup, up, r = _line_switched_on(sc, 4.0)
 
-    def chunk(k):
-        return lq.Telemetry(r.measurement[k:k + 50], r.command[k:k + 50], fs=FS)
-
     for k in range(3000, 5000, 50):
-        assert not sup.observe(chunk(k))
+        assert not sup.observe(_chunk(r, k))
     # an update the guard refuses (margin 0.99: a new controller must be 100 times better)
     sup.margin = 0.99
     refused = sup.update(_telemetry(r, loop, slice(2000, 5000)), up.controller)
     assert not refused.accepted and "refused: held-out score" in refused.reason
-    assert sup.observe(chunk(5000))
+    assert sup.observe(_chunk(r, 5000))
     # the fallback computed with the first update, at once
     sup.margin = 0.02
     assert sup.update(_telemetry(r, loop, slice(2050, 5050)), up.controller).immediate
@@ -537,8 +538,7 @@ def test_the_steps_after_a_detection_survive_a_skipped_window(micado):
     sup, up, r = _line_switched_on(sc, 4.0, latency=1.0)
 
     def fed(k):
-        return sup.observe(lq.Telemetry(r.measurement[k:k + 50], r.command[k:k + 50],
-                                        fs=FS))
+        return sup.observe(_chunk(r, k))
 
     def window(end):
         return _telemetry(r, loop, slice(end - N_WINDOW, end))
@@ -569,7 +569,7 @@ def test_without_fallback_the_retune_waits_for_the_new_line(micado):
     sup, up, r = _line_switched_on(sc, 2.0, fallback=False, retune_wait=0.4)
     fired = None
     for k in range(3000, 6000, 50):
-        if sup.observe(lq.Telemetry(r.measurement[k:k + 50], r.command[k:k + 50], fs=FS)):
+        if sup.observe(_chunk(r, k)):
             fired = k + 50
             break
     assert fired is not None and 5000 + 0.4 * FS <= fired <= 5000 + 0.6 * FS, fired
